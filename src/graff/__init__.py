@@ -1,0 +1,21 @@
+"""graff: dexterous grasping with object-centric visual affordances (GRAFF, ICRA 2021).
+
+Importing graff registers the Gymnasium environment ``graff/Grasp-v0``.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+
+ENV_ID = "graff/Grasp-v0"
+
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="graff.sim.grasp_env:GraspEnv",
+        max_episode_steps=200,
+    )
+
+__all__ = ["ENV_ID", "__version__"]

@@ -1,0 +1,277 @@
+"""The object asset: one format for built-in, ContactDB and imported objects.
+
+An :class:`ObjectAsset` holds everything the simulator and the affordance model need:
+a visual mesh with a per-vertex contact map (human contact strength in [0, 1]), convex
+collision pieces, the affordance region (visual vertices with contact > 0.5, the paper's
+threshold), physical defaults, and provenance. Geometry is in metres, in the object frame,
+already in its stable upright rest pose: the lowest point is at z = 0 and the footprint is
+centred on the z axis.
+
+On disk an asset is a folder::
+
+    object.json        metadata (name, category, split, source, mass, scale, pieces, ...)
+    visual.ply         visual mesh (float64 vertices)
+    contact.npy        per-vertex contact strength of visual.ply, float64 in [0, 1]
+    functional.npy     per-vertex bool, True on the functional part (optional)
+    pieces/<k>.ply     convex collision pieces
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import trimesh
+
+AFFORDANCE_THRESHOLD = 0.5
+"""Contact strength above which a vertex belongs to the affordance region (GRAFF, Sec. III-A)."""
+
+FORMAT_VERSION = 1
+
+Split = Literal["seen", "novel"]
+SPLITS: tuple[str, ...] = ("seen", "novel")
+
+
+class AssetError(ValueError):
+    """An object asset, or the file it came from, is invalid."""
+
+
+@dataclass(eq=False)
+class ObjectAsset:
+    """A graspable object with its human contact map.
+
+    Attributes:
+        name: unique name, e.g. ``"mug"`` or ``"mug-3"``.
+        category: object category, e.g. ``"mug"``.
+        split: ``"seen"`` (training categories) or ``"novel"`` (held-out categories).
+        visual: visual mesh in the rest pose (metres, object frame).
+        pieces: convex collision pieces in the same frame.
+        contact: per-vertex contact strength of ``visual`` in [0, 1], or None when the
+            object has no contact map (an imported mesh).
+        functional: per-vertex bool mask of the functional part (handle, grip), if known.
+        mass: default mass in kg (the paper's m0 is 1 kg).
+        scale: default uniform scale applied in simulation.
+        source: where it came from: ``"builtin"``, ``"contactdb"``, ``"mesh"``, ...
+        metadata: free-form JSON-serialisable provenance (generator seed, file hash, ...).
+    """
+
+    name: str
+    category: str
+    split: Split
+    visual: trimesh.Trimesh
+    pieces: list[trimesh.Trimesh]
+    contact: np.ndarray | None = None
+    functional: np.ndarray | None = None
+    mass: float = 1.0
+    scale: float = 1.0
+    source: str = "builtin"
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # ------------------------------------------------------------------ checks
+    def validate(self) -> None:
+        """Raise :class:`AssetError` on bad content (the loader adds the folder name)."""
+        where = f"object {self.name!r}"
+        if self.split not in SPLITS:
+            raise AssetError(f"{where}: split must be one of {SPLITS}, got {self.split!r}")
+        check_mesh(self.visual, f"{where} visual mesh", require_watertight=False)
+        if not self.pieces:
+            raise AssetError(f"{where}: has no collision pieces")
+        for k, piece in enumerate(self.pieces):
+            check_mesh(piece, f"{where} collision piece {k}", require_watertight=True)
+        n = len(self.visual.vertices)
+        if self.contact is not None:
+            contact = np.asarray(self.contact, dtype=np.float64)
+            if contact.shape != (n,):
+                raise AssetError(
+                    f"{where}: contact map has shape {contact.shape}, expected ({n},) "
+                    "(one value per visual vertex)"
+                )
+            if not np.all(np.isfinite(contact)) or contact.min() < 0.0 or contact.max() > 1.0:
+                raise AssetError(
+                    f"{where}: contact values must lie in [0, 1], got range "
+                    f"[{np.nanmin(contact):.3g}, {np.nanmax(contact):.3g}]"
+                )
+            self.contact = contact
+        if self.functional is not None:
+            functional = np.asarray(self.functional, dtype=bool)
+            if functional.shape != (n,):
+                raise AssetError(
+                    f"{where}: functional mask has shape {functional.shape}, expected ({n},)"
+                )
+            self.functional = functional
+        if not (np.isfinite(self.mass) and self.mass > 0):
+            raise AssetError(f"{where}: mass must be a positive number of kg, got {self.mass}")
+        if not (np.isfinite(self.scale) and self.scale > 0):
+            raise AssetError(f"{where}: scale must be positive, got {self.scale}")
+
+    # ------------------------------------------------------------- affordance
+    @property
+    def has_contact_map(self) -> bool:
+        return self.contact is not None
+
+    @property
+    def affordance_mask(self) -> np.ndarray:
+        """Per-vertex bool: contact > 0.5. All False when there is no contact map."""
+        if self.contact is None:
+            return np.zeros(len(self.visual.vertices), dtype=bool)
+        return self.contact > AFFORDANCE_THRESHOLD
+
+    @property
+    def affordance_points(self) -> np.ndarray:
+        """Visual vertices in the affordance region, (K, 3) metres, object frame."""
+        return np.asarray(self.visual.vertices)[self.affordance_mask]
+
+    @property
+    def affordance_faces(self) -> np.ndarray:
+        """Indices of visual faces whose three vertices all lie in the affordance region."""
+        mask = self.affordance_mask
+        return np.flatnonzero(mask[np.asarray(self.visual.faces)].all(axis=1))
+
+    # -------------------------------------------------------------- geometry
+    @property
+    def extents(self) -> np.ndarray:
+        """Axis-aligned size of the visual mesh, metres (before ``scale``)."""
+        return np.asarray(self.visual.extents)
+
+    def summary(self) -> dict:
+        """A JSON-friendly one-row description (used by ``graff objects list``)."""
+        return {
+            "name": self.name,
+            "category": self.category,
+            "split": self.split,
+            "source": self.source,
+            "pieces": len(self.pieces),
+            "affordance_points": int(self.affordance_mask.sum()),
+            "vertices": len(self.visual.vertices),
+            "mass": self.mass,
+            "scale": self.scale,
+            "extents_m": [round(float(e), 4) for e in self.extents],
+        }
+
+    # ------------------------------------------------------------------ I/O
+    def save(self, folder: str | Path) -> Path:
+        """Write the asset to ``folder`` (created; existing asset files are replaced)."""
+        folder = Path(folder)
+        (folder / "pieces").mkdir(parents=True, exist_ok=True)
+        for old in (folder / "pieces").glob("*.ply"):
+            old.unlink()
+        _export_ply(self.visual, folder / "visual.ply")
+        for k, piece in enumerate(self.pieces):
+            _export_ply(piece, folder / "pieces" / f"{k}.ply")
+        for fname, array in (("contact.npy", self.contact), ("functional.npy", self.functional)):
+            path = folder / fname
+            if array is None:
+                path.unlink(missing_ok=True)
+            else:
+                np.save(path, array)
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "name": self.name,
+            "category": self.category,
+            "split": self.split,
+            "source": self.source,
+            "mass": self.mass,
+            "scale": self.scale,
+            "pieces": [f"pieces/{k}.ply" for k in range(len(self.pieces))],
+            "contact_map": "contact.npy" if self.contact is not None else None,
+            "functional": "functional.npy" if self.functional is not None else None,
+            "metadata": self.metadata,
+        }
+        tmp = folder / "object.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=2))
+        tmp.replace(folder / "object.json")
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | Path) -> ObjectAsset:
+        """Load an asset folder written by :meth:`save`."""
+        folder = Path(folder)
+        meta_path = folder / "object.json"
+        if not folder.is_dir():
+            raise AssetError(f"{folder}: no such object folder")
+        if not meta_path.is_file():
+            raise AssetError(f"{meta_path}: missing (not an exported graff object folder)")
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as err:
+            raise AssetError(f"{meta_path}: invalid JSON ({err})") from err
+        missing = {"name", "category", "split", "pieces"} - set(meta)
+        if missing:
+            raise AssetError(f"{meta_path}: missing keys {sorted(missing)}")
+        visual = load_mesh(folder / "visual.ply")
+        pieces = [load_mesh(folder / rel) for rel in meta["pieces"]]
+        contact = _load_array(folder, meta.get("contact_map"))
+        functional = _load_array(folder, meta.get("functional"))
+        try:
+            return cls(
+                name=meta["name"],
+                category=meta["category"],
+                split=meta["split"],
+                visual=visual,
+                pieces=pieces,
+                contact=contact,
+                functional=functional,
+                mass=float(meta.get("mass", 1.0)),
+                scale=float(meta.get("scale", 1.0)),
+                source=meta.get("source", "exported"),
+                metadata=meta.get("metadata", {}),
+            )
+        except AssetError as err:
+            raise AssetError(f"{folder}: {err}") from err
+
+
+# ---------------------------------------------------------------------- helpers
+def check_mesh(mesh: trimesh.Trimesh, what: str, require_watertight: bool) -> None:
+    """Raise :class:`AssetError` if ``mesh`` has no faces, non-finite or degenerate geometry."""
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise AssetError(f"{what}: expected a triangle mesh, got {type(mesh).__name__}")
+    if len(mesh.faces) == 0 or len(mesh.vertices) < 4:
+        raise AssetError(f"{what}: mesh has no faces (or fewer than 4 vertices)")
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise AssetError(f"{what}: mesh has non-finite vertex coordinates")
+    extents = np.asarray(mesh.extents)
+    if np.min(extents) < 1e-5:
+        raise AssetError(f"{what}: mesh is degenerate (flat: extents {extents.round(6)} m)")
+    if require_watertight:
+        if not mesh.is_watertight:
+            raise AssetError(f"{what}: collision piece is not watertight")
+        if mesh.volume <= 1e-12:
+            raise AssetError(f"{what}: collision piece has no volume")
+
+
+def load_mesh(path: str | Path) -> trimesh.Trimesh:
+    """Load one triangle mesh from ``path`` with a clear error on failure."""
+    path = Path(path)
+    if not path.is_file():
+        raise AssetError(f"{path}: mesh file not found")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as err:  # trimesh raises many types for corrupt files
+        raise AssetError(f"{path}: cannot be read as a mesh ({err})") from err
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise AssetError(f"{path}: mesh has no faces")
+    return mesh
+
+
+def _export_ply(mesh: trimesh.Trimesh, path: Path) -> None:
+    plain = trimesh.Trimesh(
+        vertices=np.asarray(mesh.vertices, dtype=np.float64),
+        faces=np.asarray(mesh.faces),
+        process=False,
+    )
+    path.write_bytes(plain.export(file_type="ply", encoding="binary"))
+
+
+def _load_array(folder: Path, rel: str | None) -> np.ndarray | None:
+    if rel is None:
+        return None
+    path = folder / rel
+    if not path.is_file():
+        raise AssetError(f"{path}: listed in object.json but missing")
+    return np.load(path)

@@ -1,0 +1,174 @@
+"""Compose objects from convex parts.
+
+A procedural object is a list of :class:`Part`: each is one convex solid (it becomes one
+MuJoCo collision geom) tagged with a part name and whether it is the functional part
+(handle, grip, body) people hold. :func:`assemble` turns parts into an
+:class:`~graff.objects.asset.ObjectAsset`: the visual mesh is the parts' surfaces, finely
+subdivided so contact maps have resolution; collision pieces are the convex parts; the
+object is put in its rest pose (lowest point at z = 0, footprint centred).
+Concave shapes (a mug's interior, a pan's dish) are built from several convex parts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from trimesh.transformations import rotation_matrix, translation_matrix
+
+from graff.objects.asset import AssetError, ObjectAsset
+
+VISUAL_EDGE = 0.006
+"""Longest visual-mesh edge (m): sets the contact map's resolution."""
+
+
+@dataclass
+class Part:
+    """One convex solid of an object."""
+
+    name: str
+    mesh: trimesh.Trimesh
+    functional: bool = False
+
+    def moved(self, transform: np.ndarray) -> Part:
+        """A copy transformed by a 4x4 matrix."""
+        mesh = self.mesh.copy()
+        mesh.apply_transform(transform)
+        return Part(self.name, mesh, self.functional)
+
+
+# ------------------------------------------------------------------ primitives
+def box(size: Sequence[float]) -> trimesh.Trimesh:
+    """Axis-aligned box of full extents ``size`` centred at the origin."""
+    return trimesh.creation.box(extents=np.asarray(size, dtype=float))
+
+
+def cylinder(radius: float, height: float, sections: int = 24) -> trimesh.Trimesh:
+    """Cylinder along z centred at the origin."""
+    return trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+
+
+def capsule(radius: float, length: float) -> trimesh.Trimesh:
+    """Capsule along z centred at the origin; ``length`` is the straight segment."""
+    return trimesh.creation.capsule(height=length, radius=radius, count=[16, 16])
+
+
+def ellipsoid(radii: Sequence[float], subdivisions: int = 3) -> trimesh.Trimesh:
+    """Ellipsoid centred at the origin with semi-axes ``radii``."""
+    mesh = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    mesh.apply_scale(np.asarray(radii, dtype=float))
+    return mesh
+
+
+def hull(points: np.ndarray) -> trimesh.Trimesh:
+    """Convex hull of a point set."""
+    return trimesh.convex.convex_hull(np.asarray(points, dtype=float))
+
+
+def frustum(r_bottom: float, r_top: float, height: float, sections: int = 24) -> trimesh.Trimesh:
+    """Truncated cone along z, base at z = -height/2."""
+    angles = np.linspace(0.0, 2 * np.pi, sections, endpoint=False)
+    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    bottom = np.column_stack([ring * r_bottom, np.full(sections, -height / 2)])
+    top = np.column_stack([ring * r_top, np.full(sections, height / 2)])
+    return hull(np.vstack([bottom, top]))
+
+
+def ring_segments(
+    r_inner: float,
+    r_outer: float,
+    height: float,
+    count: int = 12,
+    arc: float = 2 * np.pi,
+    start: float = 0.0,
+) -> list[trimesh.Trimesh]:
+    """A hollow ring (tube wall, torus-like handle) as ``count`` convex wedge segments.
+
+    The ring lies in the xy plane around the z axis, ``height`` thick along z; ``arc`` and
+    ``start`` (radians) select a partial ring, e.g. a C-shaped mug handle.
+    """
+    pieces = []
+    for k in range(count):
+        a0 = start + arc * k / count
+        a1 = start + arc * (k + 1) / count
+        corners = []
+        for a in (a0, a1):
+            for r in (r_inner, r_outer):
+                for z in (-height / 2, height / 2):
+                    corners.append([r * np.cos(a), r * np.sin(a), z])
+        pieces.append(hull(np.asarray(corners)))
+    return pieces
+
+
+def place(
+    mesh: trimesh.Trimesh,
+    position: Sequence[float] = (0.0, 0.0, 0.0),
+    axis: Sequence[float] | None = None,
+    angle: float = 0.0,
+) -> trimesh.Trimesh:
+    """A copy of ``mesh`` rotated by ``angle`` (rad) about ``axis`` then moved to ``position``."""
+    mesh = mesh.copy()
+    if axis is not None and angle != 0.0:
+        mesh.apply_transform(rotation_matrix(angle, axis))
+    mesh.apply_transform(translation_matrix(position))
+    return mesh
+
+
+# ------------------------------------------------------------------- assembly
+def assemble(
+    name: str,
+    category: str,
+    split: str,
+    parts: Sequence[Part],
+    contact: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    mass: float = 1.0,
+    metadata: dict | None = None,
+) -> ObjectAsset:
+    """Build an asset from convex parts, in rest pose.
+
+    Args:
+        contact: maps (visual vertices (V, 3), functional mask (V,)) to contact strength
+            (V,) in [0, 1]; None for an object without a contact map.
+    """
+    if not parts:
+        raise AssetError(f"object {name!r}: no parts")
+    pieces = [trimesh.convex.convex_hull(p.mesh.vertices) for p in parts]
+    visuals, functional = [], []
+    for part, piece in zip(parts, pieces, strict=True):
+        vertices, faces = trimesh.remesh.subdivide_to_size(
+            piece.vertices, piece.faces, max_edge=VISUAL_EDGE, max_iter=12
+        )
+        visuals.append(trimesh.Trimesh(vertices, faces, process=False))
+        functional.append(np.full(len(vertices), part.functional))
+    visual = trimesh.util.concatenate(visuals)
+    functional_mask = np.concatenate(functional)
+
+    offset = rest_offset(np.vstack([p.vertices for p in pieces]))
+    visual.apply_translation(offset)
+    for piece in pieces:
+        piece.apply_translation(offset)
+    values = None
+    if contact is not None:
+        values = np.clip(contact(np.asarray(visual.vertices), functional_mask), 0.0, 1.0)
+    meta = {"parts": [p.name for p in parts], **(metadata or {})}
+    return ObjectAsset(
+        name=name,
+        category=category,
+        split=split,
+        visual=visual,
+        pieces=pieces,
+        contact=values,
+        functional=functional_mask,
+        mass=mass,
+        source="builtin",
+        metadata=meta,
+    )
+
+
+def rest_offset(vertices: np.ndarray) -> np.ndarray:
+    """Translation that puts the lowest point at z = 0 and centres the xy bounding box."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    centre = (lo + hi) / 2
+    return np.array([-centre[0], -centre[1], -lo[2]])

@@ -1,0 +1,199 @@
+"""Configuration of the grasping environment: observation streams, reward terms, noise.
+
+Every option of ``gym.make("graff/Grasp-v0", **kwargs)`` is a field here; unknown or
+out-of-range values raise :class:`ConfigError` with a one-line message saying what is
+allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+
+from graff.objects.asset import ObjectAsset
+
+PRIORS = ("graff", "com", "none")
+"""Which prior guides the policy: affordances (GRAFF), object centre of mass, or nothing."""
+
+OBS_STREAMS = ("image", "proprio", "distances")
+AFFORDANCE_SOURCES = ("ground_truth", "predicted")
+
+
+class ConfigError(ValueError):
+    """An environment option is unknown or out of range."""
+
+
+@dataclass(frozen=True)
+class RewardScales:
+    """Scales of the named reward terms (the paper's alpha and beta are both 1)."""
+
+    success: float = 1.0
+    affordance: float = 1.0
+    com: float = 1.0
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Sensing and actuation noise (all off by default; the paper's noisy condition is ``on``)."""
+
+    proprio_std: float = 0.0
+    points_std: float = 0.0
+    action_std: float = 0.0
+    pixel_amplitude: float = 0.0
+    tracking_failure_rate: float = 0.0
+    """Probability per step that tracking starts failing (points freeze)."""
+    tracking_failure_steps: int = 20
+
+    @classmethod
+    def paper(cls) -> NoiseConfig:
+        """The paper's noisy condition (Sec. IV): std 0.01, pixels ±5, 20-step freezes."""
+        return cls(
+            proprio_std=0.01,
+            points_std=0.01,
+            action_std=0.01,
+            pixel_amplitude=5.0,
+            tracking_failure_rate=0.02,
+            tracking_failure_steps=20,
+        )
+
+    @property
+    def enabled(self) -> bool:
+        return any(
+            v > 0
+            for v in (
+                self.proprio_std,
+                self.points_std,
+                self.action_std,
+                self.pixel_amplitude,
+                self.tracking_failure_rate,
+            )
+        )
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """All options of the grasping environment.
+
+    Attributes:
+        object: object name (built-in, ``contactdb:NAME``, exported folder or mesh path),
+            or a list of them (each episode samples one).
+        obs: observation streams, a subset of ``("image", "proprio", "distances")``.
+        prior: ``"graff"`` (affordance inputs and reward), ``"com"`` or ``"none"``.
+        affordance_source: ``"ground_truth"`` or ``"predicted"`` (needs ``affordance_checkpoint``).
+        image_size: (height, width) of the egocentric image.
+        num_hand_points: M, fixed at 10 by the hand (5 tips, 4 proximal phalanges, palm).
+        num_affordance_points: N, points sampled from the affordance region.
+        distance_threshold: the prior reward is zero within this distance (m).
+        lift_height: the object counts as lifted this far above its rest height (m).
+        max_episode_steps: 200 steps of 10 ms.
+    """
+
+    object: str | ObjectAsset | tuple[str | ObjectAsset, ...] = "mug"
+    obs: tuple[str, ...] = ("proprio", "distances")
+    prior: str = "graff"
+    affordance_source: str = "ground_truth"
+    affordance_checkpoint: str | None = None
+    contactdb_root: str | None = None
+    mass: float | None = None
+    scale: float | None = None
+    yaw_range_deg: tuple[float, float] = (0.0, 180.0)
+    image_size: tuple[int, int] = (128, 128)
+    frame_skip: int = 5
+    timestep: float = 0.002
+    max_episode_steps: int = 200
+    num_hand_points: int = 10
+    num_affordance_points: int = 20
+    distance_threshold: float = 0.05
+    lift_height: float = 0.01
+    reward: RewardScales = field(default_factory=RewardScales)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    fast_render: bool = True
+
+    def __post_init__(self) -> None:
+        obs = (self.obs,) if isinstance(self.obs, str) else tuple(self.obs)
+        object.__setattr__(self, "obs", obs)
+        if isinstance(self.object, list):
+            object.__setattr__(self, "object", tuple(self.object))
+        if isinstance(self.reward, dict):
+            object.__setattr__(self, "reward", _from_dict(RewardScales, self.reward, "reward"))
+        if isinstance(self.noise, dict):
+            object.__setattr__(self, "noise", _from_dict(NoiseConfig, self.noise, "noise"))
+        elif self.noise is True or self.noise == "paper":
+            object.__setattr__(self, "noise", NoiseConfig.paper())
+        elif self.noise is None or self.noise is False:
+            object.__setattr__(self, "noise", NoiseConfig())
+        object.__setattr__(self, "image_size", tuple(self.image_size))
+        self.validate()
+
+    def validate(self) -> None:
+        if self.prior not in PRIORS:
+            raise ConfigError(f"unknown prior {self.prior!r}; allowed: {', '.join(PRIORS)}")
+        bad = [s for s in self.obs if s not in OBS_STREAMS]
+        if bad or not self.obs or len(set(self.obs)) != len(self.obs):
+            raise ConfigError(f"obs must be distinct streams from {OBS_STREAMS}, got {self.obs!r}")
+        if self.affordance_source not in AFFORDANCE_SOURCES:
+            raise ConfigError(
+                f"unknown affordance_source {self.affordance_source!r}; "
+                f"allowed: {', '.join(AFFORDANCE_SOURCES)}"
+            )
+        if self.affordance_source == "predicted" and not self.affordance_checkpoint:
+            raise ConfigError("affordance_source='predicted' needs affordance_checkpoint=PATH")
+        if not self.object:
+            raise ConfigError("object must name at least one object")
+        if self.mass is not None and not self.mass > 0:
+            raise ConfigError(f"mass must be > 0 kg, got {self.mass}")
+        if self.scale is not None and not self.scale > 0:
+            raise ConfigError(f"scale must be > 0, got {self.scale}")
+        height, width = self.image_size
+        if not (16 <= height <= 2048 and 16 <= width <= 2048):
+            raise ConfigError(f"image_size must be within 16..2048 pixels, got {self.image_size}")
+        lo, hi = self.yaw_range_deg
+        if not (lo <= hi):
+            raise ConfigError(f"yaw_range_deg must be (low, high) with low <= high, got {(lo, hi)}")
+        positive_ints = {
+            "frame_skip": self.frame_skip,
+            "max_episode_steps": self.max_episode_steps,
+            "num_affordance_points": self.num_affordance_points,
+        }
+        for name, value in positive_ints.items():
+            if not (isinstance(value, int) and value > 0):
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if self.num_hand_points != 10:
+            raise ConfigError("num_hand_points is fixed at 10 (5 tips, 4 proximal phalanges, palm)")
+        if not self.timestep > 0:
+            raise ConfigError(f"timestep must be > 0 s, got {self.timestep}")
+        if self.distance_threshold < 0 or self.lift_height < 0:
+            raise ConfigError("distance_threshold and lift_height must be >= 0")
+
+    @property
+    def objects(self) -> tuple[str, ...]:
+        if isinstance(self.object, (list, tuple)):
+            return tuple(self.object)
+        return (self.object,)
+
+    @property
+    def uses_affordances(self) -> bool:
+        return self.prior == "graff"
+
+    def with_options(self, **changes) -> EnvConfig:
+        """A copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-friendly dict (objects given as assets are recorded by name)."""
+        names = [o.name if isinstance(o, ObjectAsset) else str(o) for o in self.objects]
+        return {**asdict(replace(self, object=())), "object": names}
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> EnvConfig:
+        """Build from ``gym.make`` keyword arguments, rejecting unknown ones."""
+        return _from_dict(cls, kwargs, "graff/Grasp-v0")
+
+
+def _from_dict(cls, values: dict, what: str):
+    allowed = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - allowed)
+    if unknown:
+        raise ConfigError(
+            f"unknown {what} option(s) {unknown}; allowed: {', '.join(sorted(allowed))}"
+        )
+    return cls(**values)
