@@ -407,7 +407,7 @@ class GraspEnv(gym.Env):
             hand_object_contacts=hand_object,
             object_table_contacts=object_table,
             grabbed=hand_object > 0,
-            lifted=object_table == 0 and com[2] - self._rest_com_z > self.config.lift_height,
+            lifted=bool(object_table == 0 and com[2] - self._rest_com_z > self.config.lift_height),
             affordance_distance=rewards.chamfer_distance(hand, affordance),
         )
 

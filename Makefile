@@ -1,0 +1,31 @@
+# graff: the two commands of the README, each doing all set-up on a fresh machine.
+#   make quickstart   run the main job on the built-in objects
+#   make test         run the test suite
+VENV   ?= .venv
+PYTHON ?= python3
+export MUJOCO_GL ?= egl
+
+STAMP := $(VENV)/.installed
+
+.PHONY: setup quickstart test bench lint
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+quickstart: $(STAMP)
+	$(VENV)/bin/graff sim video --object mug --policy expert --out runs/quickstart/episode.mp4
+
+test: $(STAMP)
+	$(VENV)/bin/pytest -q
+
+bench: $(STAMP)
+	$(VENV)/bin/python benchmarks/bench_env.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .

@@ -1,0 +1,94 @@
+"""``graff sim``: inspect the grasping environment and record episodes as videos."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+POLICIES = ("expert", "random", "hold")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    sim = subparsers.add_parser("sim", help="the grasping environment (graff/Grasp-v0)")
+    commands = sim.add_subparsers(dest="sim_command", metavar="SUBCOMMAND", required=True)
+
+    info = commands.add_parser("info", help="print the observation/action spaces of an env")
+    _add_env_args(info)
+    info.set_defaults(func=_info)
+
+    video = commands.add_parser(
+        "video",
+        help="record one episode as an MP4 (or GIF) from the third-person camera",
+        description="Run one 200-step episode and save it as a video a person can watch.",
+    )
+    _add_env_args(video)
+    video.add_argument("--policy", choices=POLICIES, default="expert",
+                       help="scripted expert, uniform random actions, or holding still")  # fmt: skip
+    video.add_argument("--seed", type=int, default=0)
+    video.add_argument("--yaw", type=float, default=None, help="object yaw in degrees")
+    video.add_argument("--out", type=Path, default=Path("runs/episode.mp4"),
+                       help="output file (.mp4 or .gif)")  # fmt: skip
+    video.set_defaults(func=_video)
+
+
+def _add_env_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--object", default="mug", help="object name, contactdb:NAME or a path")
+    parser.add_argument("--prior", default="graff", help="graff, com or none")
+    parser.add_argument("--obs", nargs="+", default=["proprio", "distances"],
+                        help="observation streams: image proprio distances")  # fmt: skip
+
+
+def _make_env(args: argparse.Namespace, render_mode: str | None = None):
+    import gymnasium as gym
+
+    import graff  # noqa: F401  (registers the env)
+
+    return gym.make(
+        "graff/Grasp-v0",
+        object=args.object,
+        prior=args.prior,
+        obs=tuple(args.obs),
+        render_mode=render_mode,
+    )
+
+
+def _info(args: argparse.Namespace) -> int:
+    env = _make_env(args)
+    unwrapped = env.unwrapped
+    print(json.dumps({
+        "object": unwrapped.asset.summary(),
+        "observation_space": {k: [list(v.shape), str(v.dtype)]
+                              for k, v in env.observation_space.spaces.items()},
+        "action_space": [list(env.action_space.shape), str(env.action_space.dtype)],
+        "dt_s": unwrapped.dt,
+        "max_episode_steps": env.spec.max_episode_steps,
+        "config": unwrapped.config.to_dict(),
+    }, indent=2))  # fmt: skip
+    env.close()
+    return 0
+
+
+def _video(args: argparse.Namespace) -> int:
+    from graff.sim.video import record_episode
+
+    env = _make_env(args, render_mode="rgb_array")
+    policy = _policy(args.policy, env, args.seed)
+    summary = record_episode(env, policy, args.out, seed=args.seed, yaw=args.yaw)
+    env.close()
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _policy(name: str, env, seed: int):
+    from graff.sim.video import FunctionPolicy
+
+    if name == "expert":
+        from graff.baselines.expert import ScriptedExpert
+
+        return ScriptedExpert(env)
+    if name == "random":
+        env.action_space.seed(seed)
+        return FunctionPolicy(lambda obs: env.action_space.sample())
+    return FunctionPolicy(lambda obs: env.unwrapped.hold_action())
+

@@ -1,0 +1,87 @@
+"""Record episodes as videos a person can watch (MP4 via imageio-ffmpeg, or GIF)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import gymnasium as gym
+import imageio.v2 as imageio
+import numpy as np
+
+
+class Policy(Protocol):
+    """Anything that maps an observation to an action, reset at each episode start."""
+
+    def reset(self) -> None: ...
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
+
+
+class FunctionPolicy:
+    """A stateless policy from a function ``obs -> action``."""
+
+    def __init__(self, fn: Callable[[dict[str, np.ndarray]], np.ndarray]) -> None:
+        self.fn = fn
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.fn(obs)
+
+
+def save_video(frames: Sequence[np.ndarray], path: str | Path, fps: int) -> Path:
+    """Write frames (H, W, 3) uint8 to ``path`` (.mp4 or .gif), atomically."""
+    path = Path(path)
+    if path.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"{path}: video must end in .mp4 or .gif")
+    if not frames:
+        raise ValueError(f"{path}: no frames to write")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    if path.suffix.lower() == ".mp4":
+        imageio.mimsave(tmp, list(frames), fps=fps, macro_block_size=1)
+    else:
+        imageio.mimsave(tmp, list(frames), duration=1000 / fps, loop=0)
+    tmp.replace(path)
+    return path
+
+
+def record_episode(
+    env: gym.Env,
+    policy: Policy,
+    path: str | Path,
+    seed: int = 0,
+    yaw: float | None = None,
+    every: int = 2,
+) -> dict[str, Any]:
+    """Run one episode with ``policy``, save every ``every``-th frame, and summarise it."""
+    if env.render_mode != "rgb_array":
+        raise ValueError("record_episode needs an env made with render_mode='rgb_array'")
+    obs, info = env.reset(seed=seed, options=None if yaw is None else {"yaw": yaw})
+    policy.reset()
+    frames = [env.render()]
+    successes, total_reward, steps = [], 0.0, 0
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
+        total_reward += reward
+        successes.append(bool(info["success"]))
+        steps += 1
+        done = terminated or truncated
+        if steps % every == 0 or done:
+            frames.append(env.render())
+    fps = max(1, round(1 / (env.unwrapped.dt * every)))
+    save_video(frames, path, fps=fps)
+    return {
+        "video": str(path),
+        "object": info["object"],
+        "steps": steps,
+        "return": total_reward,
+        "success_steps": int(sum(successes)),
+        "held_last_50": bool(len(successes) >= 50 and all(successes[-50:])),
+        "final_affordance_distance": info.get("affordance_distance"),
+        "unstable": bool(info["unstable"]),
+    }

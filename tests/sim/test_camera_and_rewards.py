@@ -1,0 +1,112 @@
+"""Pure functions: camera geometry, the affordance channel, rewards, point sampling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from graff.sim import rewards
+from graff.sim.affordance_points import (
+    PointTracker,
+    affordance_channel,
+    farthest_point_sampling,
+)
+from graff.sim.camera import CameraPose, backproject, intrinsics, project
+
+
+def tilted_pose() -> CameraPose:
+    angle = np.deg2rad(30)
+    rotation = np.array(
+        [[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]]
+    )
+    return CameraPose(np.array([0.1, -0.4, 0.6]), rotation)
+
+
+def test_project_then_backproject_round_trip():
+    pose, K = tilted_pose(), intrinsics(60, 96, 64)
+    rng = np.random.default_rng(0)
+    # Points in front of the camera (along its -z axis).
+    local = np.column_stack([rng.uniform(-0.1, 0.1, 50), rng.uniform(-0.1, 0.1, 50),
+                             -rng.uniform(0.3, 0.8, 50)])  # fmt: skip
+    world = local @ pose.rotation.T + pose.position
+    pixels, depth = project(world, pose, K)
+    cols, rows = np.floor(pixels).astype(int).T
+    inside = (cols >= 0) & (cols < 96) & (rows >= 0) & (rows < 64)
+    image = np.zeros((64, 96))
+    image[rows[inside], cols[inside]] = depth[inside]
+    mask = image > 0
+    recovered = backproject(image, mask, pose, K)
+    # Each recovered point is within half a pixel footprint of one original point.
+    nearest = np.linalg.norm(recovered[:, None] - world[None, inside], axis=-1).min(axis=1)
+    footprint = depth.max() / K[0, 0]
+    assert nearest.max() < footprint
+
+
+def test_intrinsics_match_the_field_of_view():
+    K = intrinsics(90.0, 100, 100)
+    assert K[1, 1] == pytest.approx(50.0)
+    assert K[0, 2] == 50 and K[1, 2] == 50
+
+
+def test_affordance_channel_equals_the_distance_transform():
+    pose, K = tilted_pose(), intrinsics(60, 64, 64)
+    rng = np.random.default_rng(1)
+    local = np.column_stack([rng.uniform(-0.2, 0.2, 20), rng.uniform(-0.2, 0.2, 20),
+                             -rng.uniform(0.4, 0.6, 20)])  # fmt: skip
+    world = local @ pose.rotation.T + pose.position
+    channel = affordance_channel(world, pose, K, 64, 64, sigma_px=3.0)
+    pixels, _ = project(world, pose, K)
+    cols, rows = np.floor(pixels).astype(int).T
+    inside = (cols >= 0) & (cols < 64) & (rows >= 0) & (rows < 64)
+    seeds = np.ones((64, 64), dtype=bool)
+    seeds[rows[inside], cols[inside]] = False
+    expected = (255 * np.exp(-ndimage.distance_transform_edt(seeds) / 3.0)).astype(np.uint8)
+    assert np.array_equal(channel, expected)
+
+
+def test_affordance_channel_is_empty_when_nothing_is_in_view():
+    pose, K = tilted_pose(), intrinsics(60, 32, 32)
+    behind = pose.position + pose.rotation[:, 2] * 0.5  # +z of the camera: behind it
+    assert affordance_channel(behind[None], pose, K, 32, 32, 2.0).max() == 0
+
+
+def test_chamfer_distance_known_case():
+    a = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    b = np.array([[0.0, 0, 0]])
+    # a->b: mean(0, 1) = 0.5; b->a: 0 -> average of both directions 0.25
+    assert rewards.chamfer_distance(a, b) == pytest.approx(0.25)
+    assert rewards.chamfer_distance(a, a) == 0.0
+
+
+def test_prior_rewards_are_zero_within_threshold_and_continuous():
+    assert rewards.hinge_distance_penalty(0.04, 0.05) == 0.0
+    assert rewards.hinge_distance_penalty(0.05, 0.05) == 0.0
+    assert rewards.hinge_distance_penalty(0.15, 0.05) == pytest.approx(-0.10)
+    palm, com = np.zeros(3), np.array([0.0, 0.3, 0.4])
+    assert rewards.com_reward(palm, com, 0.05) == pytest.approx(-0.45)
+    assert rewards.success_reward(True, True) == 1.0
+    assert rewards.success_reward(True, False) == rewards.success_reward(False, True) == 0.0
+
+
+def test_farthest_point_sampling_spreads_points():
+    rng = np.random.default_rng(0)
+    cluster = rng.normal(0, 0.001, (500, 3))
+    corners = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+    points = np.vstack([cluster, corners])
+    idx = farthest_point_sampling(points, 5)
+    assert set(range(500, 504)) <= set(idx.tolist())
+    assert len(farthest_point_sampling(corners, 10)) == 10  # repeats when too few
+    with pytest.raises(ValueError, match="no points"):
+        farthest_point_sampling(np.zeros((0, 3)), 3)
+
+
+def test_tracker_follows_the_pose_and_adds_noise():
+    local = np.array([[0.1, 0, 0], [0, 0.2, 0]])
+    tracker = PointTracker(failure_rate=0.0, failure_steps=20, noise_std=0.01)
+    rotation = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # 90 degrees about z
+    tracker.reset(local, np.zeros(3), np.eye(3))
+    truth = tracker.true_points(np.array([1.0, 0, 0]), rotation)
+    assert np.allclose(truth, [[1.0, 0.1, 0], [0.8, 0, 0]])
+    tracked = tracker.update(truth, np.random.default_rng(0))
+    assert 0 < np.abs(tracked - truth).max() < 0.05
