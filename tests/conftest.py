@@ -6,10 +6,10 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import pytest  # noqa: E402
+import pytest
 
-from graff.objects.asset import ObjectAsset  # noqa: E402
-from graff.objects.parts import Part, assemble, box, place  # noqa: E402
+from graff.objects.asset import ObjectAsset
+from graff.objects.parts import Part, assemble, box, place
 
 
 def make_block(name: str = "block") -> ObjectAsset:

@@ -116,7 +116,7 @@ def test_contacts_are_classified(block):
     state = unwrapped._measure(track=False)
     assert state.hand_object_contacts > 0 and state.grabbed
     assert state.object_table_contacts == 0
-    assert state.lifted and not (state.hand_object_contacts == 0)
+    assert state.lifted
 
 
 def test_same_seed_same_trajectory(block):
@@ -166,9 +166,7 @@ def test_reward_terms_and_scales(block):
     env = make(block, reward={"success": 2.0, "affordance": 0.5})
     env.reset(seed=0)
     _, reward, _, _, info = env.step(env.unwrapped.hold_action())
-    assert info["reward_affordance"] == pytest.approx(
-        -max(0.0, info["affordance_distance"] - 0.05)
-    )
+    assert info["reward_affordance"] == pytest.approx(-max(0.0, info["affordance_distance"] - 0.05))
     assert reward == pytest.approx(2.0 * info["reward_success"] + 0.5 * info["reward_affordance"])
     none_env = make(block, prior="none")
     none_env.reset(seed=0)
@@ -231,7 +229,7 @@ def test_image_channels(block):
     obs, _ = env.reset(seed=0, options={"yaw": 0.0})
     image = obs["image"]
     assert image.dtype == np.uint8 and image.shape == (64, 64, 5)
-    rgb, depth, pose, K = env.unwrapped.render_egocentric()
+    _, depth, pose, K = env.unwrapped.render_egocentric()
     # The object is in view: its centre projects inside the image, where depth is nearer
     # than the table behind it, and the affordance channel peaks near it.
     from graff.sim.camera import project
@@ -265,7 +263,7 @@ def test_bad_options_give_one_line_errors(block, kwargs, message):
 def test_a_mesh_that_fails_to_load_is_reported(tmp_path):
     broken = tmp_path / "broken.obj"
     broken.write_text("this is not a mesh\n")
-    with pytest.raises(AssetError, match="broken.obj"):
+    with pytest.raises(AssetError, match=r"broken\.obj"):
         gym.make("graff/Grasp-v0", object=str(broken))
 
 

@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     _add_env_args(video)
     video.add_argument("--policy", choices=POLICIES, default="expert",
-                       help="scripted expert, uniform random actions, or holding still")  # fmt: skip
+                       help="scripted expert, random actions, or holding still")  # fmt: skip
     video.add_argument("--seed", type=int, default=0)
     video.add_argument("--yaw", type=float, default=None, help="object yaw in degrees")
     video.add_argument("--out", type=Path, default=Path("runs/episode.mp4"),
@@ -91,4 +91,3 @@ def _policy(name: str, env, seed: int):
         env.action_space.seed(seed)
         return FunctionPolicy(lambda obs: env.action_space.sample())
     return FunctionPolicy(lambda obs: env.unwrapped.hold_action())
-
