@@ -14,7 +14,7 @@ import sys
 STAGE_CLIS = (
     "graff.sim.cli",
     "graff.objects.cli",
-    "graff.baselines.cli",
+    "graff.policy.cli",
 )
 """Modules that each define ``register(subparsers)``."""
 

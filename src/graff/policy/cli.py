@@ -1,0 +1,67 @@
+"""``graff train``: train a Stage II grasping policy with PPO, or resume one."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from graff.policy.config import PRESETS, VARIANTS, TrainConfig
+from graff.sim.config import OBS_STREAMS, PRIORS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "train",
+        help="train a grasping policy with PPO (GRAFF, CoM or No-Prior), or resume one",
+        description=(
+            "Train one PPO policy over the given objects. Each run directory keeps its "
+            "config, checkpoints, TensorBoard logs and episodes.csv; an interrupted run "
+            "continues with --resume RUN."
+        ),
+    )
+    parser.add_argument("--prior", choices=PRIORS, default="graff")
+    parser.add_argument("--variant", choices=tuple(VARIANTS), default="full",
+                        help="GRAFF ablation: contact (success reward only), map (+ affordance "
+                             "inputs), full (+ affordance reward)")  # fmt: skip
+    parser.add_argument("--objects", nargs="+", default=["mug"], help="objects to train on")
+    parser.add_argument("--obs", nargs="+", choices=OBS_STREAMS,
+                        default=["image", "proprio", "distances"],
+                        help="streams (proprio distances = fast state-only)")  # fmt: skip
+    parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
+    parser.add_argument("--steps", type=int, default=None, help="total env steps (preset's)")
+    parser.add_argument("--n-envs", type=int, default=None, help="parallel envs (preset's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
+    parser.add_argument("--out", type=Path, help="run directory (new)")
+    parser.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=_train)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from graff.policy.train import resume, train
+
+    progress = not args.no_progress
+    if args.resume is not None:
+        model = resume(args.resume, progress=progress, total_steps=args.steps)
+    else:
+        if args.out is None:
+            raise ValueError("give --out RUN for a new run, or --resume RUN")
+        overrides = {}
+        if args.steps is not None:
+            overrides["ppo_total_steps"] = args.steps
+        if args.n_envs is not None:
+            overrides["ppo_n_envs"] = args.n_envs
+        config = TrainConfig.from_preset(
+            args.preset,
+            prior=args.prior,
+            variant=args.variant,
+            objects=tuple(args.objects),
+            obs=tuple(args.obs),
+            seed=args.seed,
+            env={"noise": "paper"} if args.noise else {},
+            **overrides,
+        )
+        model = train(config, args.out, progress=progress)
+    print(f"policy saved to {model}")
+    return 0

@@ -1,0 +1,164 @@
+"""Hyperparameters of the Stage II learner, in one place (CleanRL style).
+
+:class:`PPOConfig` holds PPO's hyperparameters with named presets; :class:`TrainConfig`
+says what is trained: prior, variant, objects, observation streams, budget, seed.
+Priors and the paper's ablations are configurations of one learner: each
+(prior, variant) pair maps to environment options by :func:`env_options`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from graff.sim.config import PRIORS
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    # The paper's ablations of GRAFF (Sec. IV-C), from the simplest up to the full model.
+    "contact": {"prior": "none"},  # contact (success) reward only, no affordance inputs
+    "map": {"prior": "graff", "reward": {"affordance": 0.0}},  # + affordance inputs
+    "full": {"prior": "graff"},  # + R_aff: the full GRAFF model
+}
+"""Named variants of the ``graff`` prior; other priors take only ``full``."""
+
+
+class TrainConfigError(ValueError):
+    """A training option is unknown or inconsistent."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters (Stable-Baselines3 names)."""
+
+    learning_rate: float = 5e-5
+    ent_coef: float = 0.001
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    n_epochs: int = 4
+    vf_coef: float = 0.5
+    clip_range: float = 0.2
+    n_envs: int = 16
+    n_steps: int = 2000
+    """Steps per env per update."""
+    n_minibatches: int = 20
+    max_grad_norm: float = 0.5
+    total_steps: int = 150_000_000
+    checkpoint_every: int = 1_000_000
+    normalize_obs: bool = True
+    """Running mean/std normalisation of the non-image streams (SB3's VecNormalize)."""
+    device: str = "auto"
+
+    @property
+    def batch_size(self) -> int:
+        return self.n_envs * self.n_steps // self.n_minibatches
+
+
+PRESETS: dict[str, PPOConfig] = {
+    # GRAFF's implementation details (Sec. III-B): meant for a GPU machine, days of compute.
+    "paper": PPOConfig(),
+    # A few hundred steps: checks that the code path works end to end.
+    "smoke": PPOConfig(
+        learning_rate=3e-4,
+        n_envs=2,
+        n_steps=64,
+        n_minibatches=2,
+        n_epochs=2,
+        total_steps=256,
+        checkpoint_every=128,
+        device="cpu",
+    ),
+    # Sized for a 2-core CPU: minutes for ~10^5 steps with state observations.
+    "cpu": PPOConfig(
+        learning_rate=3e-4,
+        n_envs=2,
+        n_steps=1024,
+        n_minibatches=8,
+        n_epochs=4,
+        total_steps=200_000,
+        checkpoint_every=50_000,
+        device="cpu",
+    ),
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """What to train.
+
+    Attributes:
+        prior: ``graff``, ``com`` or ``none``.
+        variant: for ``graff``: ``contact``, ``map`` or ``full`` (the paper's ablations).
+        objects: objects to train on; each episode samples one (one policy over all).
+        obs: observation streams; ``("proprio", "distances")`` is the fast state-only variant.
+        preset: name of the :data:`PRESETS` entry the PPO hyperparameters start from.
+        ppo: the PPO hyperparameters (the preset's, with any overrides).
+        env: extra environment options (see :class:`graff.sim.config.EnvConfig`).
+    """
+
+    prior: str = "graff"
+    variant: str = "full"
+    objects: tuple[str, ...] = ("mug",)
+    obs: tuple[str, ...] = ("image", "proprio", "distances")
+    preset: str = "paper"
+    seed: int = 0
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    env: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "objects", tuple(self.objects))
+        object.__setattr__(self, "obs", tuple(self.obs))
+        if isinstance(self.ppo, dict):
+            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
+        if self.prior not in PRIORS:
+            raise TrainConfigError(f"unknown prior {self.prior!r}; allowed: {', '.join(PRIORS)}")
+        if self.variant not in VARIANTS:
+            raise TrainConfigError(
+                f"unknown variant {self.variant!r}; allowed: {', '.join(VARIANTS)}"
+            )
+        if self.prior != "graff" and self.variant != "full":
+            raise TrainConfigError(
+                f"variant {self.variant!r} is an ablation of prior 'graff'; "
+                f"prior {self.prior!r} takes only 'full'"
+            )
+        if not self.objects:
+            raise TrainConfigError("objects must name at least one object")
+
+    @classmethod
+    def from_preset(cls, preset: str, **overrides: Any) -> TrainConfig:
+        """A config from a named PPO preset; ``ppo_<field>`` overrides a PPO field."""
+        if preset not in PRESETS:
+            raise TrainConfigError(f"unknown preset {preset!r}; allowed: {', '.join(PRESETS)}")
+        ppo_fields = {f.name for f in fields(PPOConfig)}
+        ppo_overrides = {}
+        for key in list(overrides):
+            if key.startswith("ppo_"):
+                name = key.removeprefix("ppo_")
+                if name not in ppo_fields:
+                    raise TrainConfigError(f"unknown PPO option {name!r}")
+                ppo_overrides[name] = overrides.pop(key)
+        ppo = PPOConfig(**{**asdict(PRESETS[preset]), **ppo_overrides})
+        return cls(preset=preset, ppo=ppo, **overrides)
+
+    def with_ppo(self, **changes: Any) -> TrainConfig:
+        """A copy with some PPO hyperparameters changed."""
+        return replace(self, ppo=replace(self.ppo, **changes))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
+        return cls(**values)
+
+
+def env_options(config: TrainConfig) -> dict[str, Any]:
+    """``gym.make`` keyword arguments for a training config's prior and variant."""
+    variant = dict(VARIANTS[config.variant]) if config.prior == "graff" else {}
+    options: dict[str, Any] = {"prior": config.prior, **variant}
+    reward = {**variant.get("reward", {}), **config.env.get("reward", {})}
+    options.update({k: v for k, v in config.env.items() if k != "reward"})
+    if reward:
+        options["reward"] = reward
+    options["object"] = config.objects
+    options["obs"] = config.obs
+    return options

@@ -1,0 +1,341 @@
+"""Stage II training: PPO on graff/Grasp-v0 with GRAFF's network, resumable.
+
+A run directory holds everything needed to inspect, resume or reuse a run::
+
+    config.json                  TrainConfig, env options, seed, package versions
+    checkpoints/step_<N>.zip     model + optimiser state (SB3), every ppo.checkpoint_every steps
+    checkpoints/step_<N>.pkl     observation-normaliser statistics and RNG states
+    checkpoints/latest.json      which checkpoint is newest
+    episodes.csv                 one row per finished episode (success, reward terms, ...)
+    tb/                          TensorBoard logs
+    model.zip, normalizer.pkl    the final policy
+
+``train(config, run)`` starts a run; ``resume(run)`` continues it from its newest checkpoint
+after an interruption, with the same step count, optimiser state, normaliser statistics
+and random-number generator states.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import pickle
+import random
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+
+from graff.io import atomic_write, read_json, write_json
+from graff.io import versions as package_versions
+from graff.policy.config import TrainConfig, env_options
+from graff.policy.network import POLICY_KWARGS
+
+logger = logging.getLogger(__name__)
+
+SUCCESS_HOLD_STEPS = 50
+"""An episode succeeds when the object is held off the table for its last 50 steps."""
+EPISODE_FIELDS = (
+    "timesteps", "env", "object", "success", "held_steps", "return", "reward_success",
+    "reward_affordance", "reward_com", "final_affordance_distance", "length", "unstable",
+)  # fmt: skip
+
+
+class EpisodeStats(gym.Wrapper):
+    """Adds ``info["episode_stats"]`` at the end of each episode: success and term sums."""
+
+    def reset(self, **kwargs):
+        self._held = 0
+        self._terms = {"reward_success": 0.0, "reward_affordance": 0.0, "reward_com": 0.0}
+        self._return = 0.0
+        self._length = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._held = self._held + 1 if info["success"] else 0
+        for key in self._terms:
+            self._terms[key] += info[key]
+        self._return += reward
+        self._length += 1
+        if terminated or truncated:
+            info["episode_stats"] = {
+                "object": info["object"],
+                "success": self._held >= SUCCESS_HOLD_STEPS,
+                "held_steps": self._held,
+                "return": self._return,
+                **self._terms,
+                "final_affordance_distance": info.get("affordance_distance", float("nan")),
+                "length": self._length,
+                "unstable": bool(info["unstable"]),
+            }
+        return obs, reward, terminated, truncated, info
+
+
+def make_env_fn(options: dict[str, Any], rank: int, seed: int):
+    """A picklable constructor of one monitored training env."""
+
+    def make() -> gym.Env:
+        import graff  # noqa: F401  (registers the env in the worker process)
+
+        env = Monitor(EpisodeStats(gym.make("graff/Grasp-v0", **options)))
+        env.reset(seed=seed + rank)
+        env.action_space.seed(seed + rank)
+        return env
+
+    return make
+
+
+def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | None = None) -> VecEnv:
+    """The vectorised training envs (subprocesses when more than one)."""
+    n_envs = n_envs or config.ppo.n_envs
+    seed = config.seed if seed is None else seed
+    options = env_options(config)
+    fns = [make_env_fn(options, rank, seed) for rank in range(n_envs)]
+    return SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+
+
+def _normalizer(venv: VecEnv, config: TrainConfig) -> VecNormalize:
+    keys = [k for k in config.obs if k != "image"]
+    return VecNormalize(
+        venv,
+        norm_obs=config.ppo.normalize_obs and bool(keys),
+        norm_reward=False,
+        norm_obs_keys=keys or None,
+        gamma=config.ppo.gamma,
+    )
+
+
+# ------------------------------------------------------------------- callbacks
+class EpisodeLogger(BaseCallback):
+    """Logs finished episodes to TensorBoard (success rate, reward terms) and episodes.csv."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = path
+        self._recent: list[dict[str, Any]] = []
+
+    def _on_training_start(self) -> None:
+        if not self.path.exists():
+            with self.path.open("w", newline="") as f:
+                csv.writer(f).writerow(EPISODE_FIELDS)
+
+    def _on_step(self) -> bool:
+        rows = []
+        for env_index, info in enumerate(self.locals["infos"]):
+            stats = info.get("episode_stats")
+            if stats is not None:
+                rows.append({"timesteps": self.num_timesteps, "env": env_index, **stats})
+        if rows:
+            with self.path.open("a", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
+                writer.writerows(rows)
+            self._recent = (self._recent + rows)[-100:]
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if not self._recent:
+            return
+        for key in ("success", "held_steps", "reward_success", "reward_affordance",
+                    "reward_com", "final_affordance_distance"):  # fmt: skip
+            values = [float(r[key]) for r in self._recent]
+            self.logger.record(f"episode/{key}", float(np.nanmean(values)))
+
+
+class Checkpointer(BaseCallback):
+    """Saves model, optimiser, normaliser and RNG states atomically every ``every`` steps."""
+
+    def __init__(self, run: Path, every: int) -> None:
+        super().__init__()
+        self.run = run
+        self.every = every
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            save_checkpoint(self.model, self.run)
+            self._next += self.every
+        return True
+
+
+@dataclass
+class _Rates:
+    start: float = field(default_factory=time.perf_counter)
+    steps: int = 0
+
+
+class StepRate(BaseCallback):
+    """Logs environment steps per second including learning (``time/steps_per_s``)."""
+
+    def _on_training_start(self) -> None:
+        self._rates = _Rates(steps=self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        elapsed = time.perf_counter() - self._rates.start
+        if elapsed > 0:
+            self.logger.record(
+                "time/steps_per_s", (self.num_timesteps - self._rates.steps) / elapsed
+            )
+
+
+# ----------------------------------------------------------------- checkpoints
+def _rng_state() -> dict[str, Any]:
+    return {"python": random.getstate(), "numpy": np.random.get_state(),
+            "torch": torch.get_rng_state()}  # fmt: skip
+
+
+def _set_rng_state(state: dict[str, Any]) -> None:
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+
+
+def save_checkpoint(model: PPO, run: Path) -> Path:
+    """Write ``checkpoints/step_<N>.{zip,pkl}`` and point ``latest.json`` at them."""
+    folder = run / "checkpoints"
+    stem = f"step_{model.num_timesteps:012d}"
+    _save_model(model, folder / f"{stem}.zip")
+    extra = {"normalizer": model.get_vec_normalize_env(), "rng": _rng_state(),
+             "num_timesteps": model.num_timesteps}  # fmt: skip
+    atomic_write(folder / f"{stem}.pkl", lambda tmp: tmp.write_bytes(_dump_extra(extra)))
+    write_json(folder / "latest.json", {"step": model.num_timesteps, "stem": stem})
+    return folder / f"{stem}.zip"
+
+
+def _save_model(model: PPO, path: Path) -> None:
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as f:
+            model.save(f)
+
+    atomic_write(path, write)
+
+
+def _dump_extra(extra: dict[str, Any]) -> bytes:
+    normalizer = extra["normalizer"]
+    state = {
+        "obs_rms": normalizer.obs_rms if normalizer is not None else None,
+        "ret_rms": normalizer.ret_rms if normalizer is not None else None,
+        "rng": extra["rng"],
+        "num_timesteps": extra["num_timesteps"],
+    }
+    return pickle.dumps(state)
+
+
+def latest_checkpoint(run: Path) -> tuple[Path, Path] | None:
+    """Paths of the newest checkpoint's model and state, or None if there is none."""
+    pointer = run / "checkpoints" / "latest.json"
+    if not pointer.is_file():
+        return None
+    stem = read_json(pointer, "checkpoint pointer")["stem"]
+    model, state = run / "checkpoints" / f"{stem}.zip", run / "checkpoints" / f"{stem}.pkl"
+    if not (model.is_file() and state.is_file()):
+        raise FileNotFoundError(f"{pointer}: points at missing checkpoint files {stem}.*")
+    return model, state
+
+
+# ----------------------------------------------------------------------- train
+def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
+    """Train a new run in ``run`` (which must not hold a run already); returns the model path."""
+    run = Path(run)
+    if (run / "config.json").exists():
+        raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
+    run.mkdir(parents=True, exist_ok=True)
+    write_json(run / "config.json", {
+        "train": config.to_dict(),
+        "env_options": env_options(config),
+        "seed": config.seed,
+        "versions": package_versions(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    })  # fmt: skip
+    set_random_seed(config.seed)
+    venv = _normalizer(make_vec_env(config), config)
+    ppo = config.ppo
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        learning_rate=ppo.learning_rate,
+        n_steps=ppo.n_steps,
+        batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs,
+        gamma=ppo.gamma,
+        gae_lambda=ppo.gae_lambda,
+        clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef,
+        vf_coef=ppo.vf_coef,
+        max_grad_norm=ppo.max_grad_norm,
+        policy_kwargs=POLICY_KWARGS,
+        tensorboard_log=str(run / "tb"),
+        seed=config.seed,
+        device=ppo.device,
+        verbose=0,
+    )
+    return _learn(model, config, run, progress, reset=True)
+
+
+def resume(run: str | Path, progress: bool = True, total_steps: int | None = None) -> Path:
+    """Continue an interrupted run from its newest checkpoint (or finish if already done)."""
+    run = Path(run)
+    meta = read_json(run / "config.json", "run config (is this a graff run directory?)")
+    config = TrainConfig.from_dict(meta["train"])
+    if total_steps is not None:
+        config = config.with_ppo(total_steps=total_steps)
+    found = latest_checkpoint(run)
+    if found is None:
+        raise FileNotFoundError(f"{run}: no checkpoint to resume from; start again with train")
+    model_path, state_path = found
+    state = pickle.loads(state_path.read_bytes())
+    venv = _normalizer(make_vec_env(config), config)
+    if state["obs_rms"] is not None:
+        venv.obs_rms = state["obs_rms"]
+        venv.ret_rms = state["ret_rms"]
+    model = PPO.load(model_path, env=venv, device=config.ppo.device,
+                     tensorboard_log=str(run / "tb"))  # fmt: skip
+    _set_rng_state(state["rng"])
+    logger.info("resuming %s at step %d", run, model.num_timesteps)
+    return _learn(model, config, run, progress, reset=False)
+
+
+def _learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
+    remaining = config.ppo.total_steps - model.num_timesteps
+    callbacks = CallbackList([
+        EpisodeLogger(run / "episodes.csv"),
+        Checkpointer(run, config.ppo.checkpoint_every),
+        StepRate(),
+    ])  # fmt: skip
+    try:
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callbacks,
+                tb_log_name="ppo",
+                reset_num_timesteps=reset,
+                progress_bar=progress,
+            )
+        save_checkpoint(model, run)
+        save_policy(model, run)
+    finally:
+        model.get_env().close()
+    return run / "model.zip"
+
+
+def save_policy(model: PPO, run: Path) -> None:
+    """The final policy: ``model.zip`` and ``normalizer.pkl`` beside ``config.json``."""
+    _save_model(model, run / "model.zip")
+    normalizer = model.get_vec_normalize_env()
+    payload = pickle.dumps({"obs_rms": normalizer.obs_rms if normalizer else None})
+    atomic_write(run / "normalizer.pkl", lambda tmp: tmp.write_bytes(payload))

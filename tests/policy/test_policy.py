@@ -1,0 +1,165 @@
+"""Stage II learner: network shapes, checkpoints, kill-and-resume, loading, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+import graff  # noqa: F401
+from graff.policy.agent import PolicyMismatchError, TrainedPolicy
+from graff.policy.config import TrainConfig, TrainConfigError, env_options
+from graff.policy.network import GraffExtractor
+from graff.policy.train import latest_checkpoint, train
+
+STATE = ("proprio", "distances")
+
+
+def _space(obs, image_hw=(128, 128), distances=600, channels=5):
+    streams = {}
+    if "image" in obs:
+        streams["image"] = spaces.Box(0, 255, (channels, *image_hw), dtype=np.uint8)
+    if "proprio" in obs:
+        streams["proprio"] = spaces.Box(-np.inf, np.inf, (60,), dtype=np.float32)
+    if "distances" in obs:
+        streams["distances"] = spaces.Box(-np.inf, np.inf, (distances,), dtype=np.float32)
+    return spaces.Dict(streams)
+
+
+@pytest.mark.parametrize(
+    "obs, features",
+    [
+        (("image", "proprio", "distances"), 1024),
+        (("image",), 512),
+        (("proprio", "distances"), 512),
+        (("proprio",), 512),
+        (("image", "distances"), 1024),
+    ],
+)
+def test_extractor_output_shapes(obs, features):
+    space = _space(obs)
+    extractor = GraffExtractor(space)
+    batch = {k: torch.rand(3, *v.shape) for k, v in space.spaces.items()}
+    assert extractor(batch).shape == (3, features)
+    assert extractor.features_dim == features
+
+
+def test_extractor_follows_the_paper_cnn():
+    extractor = GraffExtractor(_space(("image",), channels=4))
+    convs = [m for m in extractor.cnn.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.out_channels, c.kernel_size, c.stride) for c in convs] == [
+        (32, (8, 8), (4, 4)), (64, (4, 4), (3, 3)), (32, (3, 3), (1, 1)),
+    ]  # fmt: skip
+    assert extractor.cnn[-2].out_features == 512
+
+
+def test_variants_are_env_configurations():
+    full = env_options(TrainConfig(prior="graff", variant="full", objects=("mug",)))
+    mapped = env_options(TrainConfig(prior="graff", variant="map", objects=("mug",)))
+    contact = env_options(TrainConfig(prior="graff", variant="contact", objects=("mug",)))
+    assert full["prior"] == "graff" and "reward" not in full
+    assert mapped["prior"] == "graff" and mapped["reward"] == {"affordance": 0.0}
+    assert contact["prior"] == "none"
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(prior="magic"), "unknown prior 'magic'"),
+        (dict(variant="half"), "unknown variant 'half'"),
+        (dict(prior="com", variant="map"), "variant 'map' is an ablation of prior 'graff'"),
+    ],
+)
+def test_bad_training_options(kwargs, message):
+    with pytest.raises(TrainConfigError, match=message):
+        TrainConfig(**kwargs)
+    with pytest.raises(TrainConfigError, match="unknown preset"):
+        TrainConfig.from_preset("huge")
+
+
+def _smoke(**overrides) -> TrainConfig:
+    base = dict(objects=("mug",), obs=STATE, ppo_n_envs=1, ppo_n_steps=64,
+                ppo_total_steps=192, ppo_checkpoint_every=64)  # fmt: skip
+    return TrainConfig.from_preset("smoke", **{**base, **overrides})
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("run")
+    train(_smoke(), run, progress=False)
+    return run
+
+
+def test_training_writes_checkpoints_config_and_logs(smoke_run):
+    config = json.loads((smoke_run / "config.json").read_text())
+    assert config["seed"] == 0 and config["train"]["prior"] == "graff"
+    assert "torch" in config["versions"] and "mujoco" in config["versions"]
+    model, state = latest_checkpoint(smoke_run)
+    assert model.name == "step_000000000192.zip" and state.is_file()
+    assert (smoke_run / "model.zip").is_file() and (smoke_run / "normalizer.pkl").is_file()
+    assert any((smoke_run / "tb").rglob("events.out.tfevents.*"))
+    assert (smoke_run / "episodes.csv").read_text().startswith("timesteps,env,object,success")
+
+
+def test_saved_policy_loads_and_acts_in_a_fresh_process(smoke_run):
+    code = (
+        "import gymnasium as gym, numpy as np, graff\n"
+        "from graff.policy.agent import TrainedPolicy\n"
+        f"policy = TrainedPolicy({str(smoke_run)!r})\n"
+        "env = gym.make('graff/Grasp-v0', **policy.env_options)\n"
+        "policy.check_compatible(env.observation_space)\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "a1 = policy.act(obs); a2 = policy.act(obs)\n"
+        "assert a1.shape == (30,) and np.array_equal(a1, a2)\n"
+        "env.step(a1); print('acted')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "acted" in out.stdout
+
+
+def test_policy_for_another_observation_space_is_rejected(smoke_run):
+    policy = TrainedPolicy(smoke_run)
+    env = gym.make("graff/Grasp-v0", object="mug", obs=("proprio", "distances"), prior="com")
+    with pytest.raises(PolicyMismatchError, match="expects observations"):
+        policy.check_compatible(env.observation_space)
+
+
+def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "graff.cli", "train", "--preset", "smoke", "--objects", "mug",
+           "--obs", "proprio", "distances", "--n-envs", "1", "--steps", "100000",
+           "--out", str(run), "--no-progress"]  # fmt: skip
+    proc = subprocess.Popen(cmd, env={**os.environ, "MUJOCO_GL": "egl"},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    pointer = run / "checkpoints" / "latest.json"
+    deadline = time.time() + 240
+    while not pointer.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert pointer.exists(), proc.stderr.read().decode()[-2000:]
+    killed_at = json.loads(pointer.read_text())["step"]
+    assert 0 < killed_at < 100000
+    out = subprocess.run(
+        [sys.executable, "-m", "graff.cli", "train", "--resume", str(run), "--steps",
+         str(killed_at + 256), "--no-progress"],
+        env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    final = json.loads(pointer.read_text())["step"]
+    assert final >= killed_at + 256
+    from stable_baselines3 import PPO
+
+    assert PPO.load(run / "model.zip").num_timesteps == final
