@@ -159,7 +159,7 @@ def test_affordance_points_lie_in_the_affordance_region(block):
     assert local.shape == (20, 3)
     assert len(np.unique(local.round(6), axis=0)) == 20
     # The block's body (functional part) spans z in [0, 0.10].
-    assert local[:, 2].max() <= 0.10 + 1e-9
+    assert local[:, 2].max() <= 0.10 + 1e-6
 
 
 def test_reward_terms_and_scales(block):

@@ -10,7 +10,7 @@ centred on the z axis.
 On disk an asset is a folder::
 
     object.json        metadata (name, category, split, source, mass, scale, pieces, ...)
-    visual.ply         visual mesh (float64 vertices)
+    visual.ply         visual mesh (vertices are float32-exact, so the round trip is lossless)
     contact.npy        per-vertex contact strength of visual.ply, float64 in [0, 1]
     functional.npy     per-vertex bool, True on the functional part (optional)
     pieces/<k>.ply     convex collision pieces
@@ -71,6 +71,10 @@ class ObjectAsset:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        # Vertices are kept float32-representable, the precision of PLY files, so that
+        # save -> load is bit-exact (1e-8 m is far below any physical tolerance).
+        self.visual = _float32_exact(self.visual)
+        self.pieces = [_float32_exact(p) for p in self.pieces]
         self.validate()
 
     # ------------------------------------------------------------------ checks
@@ -259,12 +263,19 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
     return mesh
 
 
+def _float32_exact(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The same mesh with vertices rounded to float32 (a no-op when they already are)."""
+    if not isinstance(mesh, trimesh.Trimesh):
+        return mesh  # rejected with a clear message by validate()
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    rounded = vertices.astype(np.float32).astype(np.float64)
+    if np.array_equal(vertices, rounded, equal_nan=True):
+        return mesh
+    return trimesh.Trimesh(vertices=rounded, faces=np.asarray(mesh.faces), process=False)
+
+
 def _export_ply(mesh: trimesh.Trimesh, path: Path) -> None:
-    plain = trimesh.Trimesh(
-        vertices=np.asarray(mesh.vertices, dtype=np.float64),
-        faces=np.asarray(mesh.faces),
-        process=False,
-    )
+    plain = trimesh.Trimesh(vertices=mesh.vertices, faces=np.asarray(mesh.faces), process=False)
     path.write_bytes(plain.export(file_type="ply", encoding="binary"))
 
 

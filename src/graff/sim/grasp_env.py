@@ -103,6 +103,8 @@ class GraspEnv(gym.Env):
         self.render_mode = render_mode
         self.frame_skip = self.config.frame_skip
         self.source = affordance_source or self._make_source()
+        self._truth = GroundTruthSource(self.config.num_affordance_points)
+        self._truth_local: np.ndarray | None = None
         self.tracker = PointTracker(
             failure_rate=self.config.noise.tracking_failure_rate,
             failure_steps=self.config.noise.tracking_failure_steps,
@@ -234,8 +236,15 @@ class GraspEnv(gym.Env):
         return self.data.site_xpos[self._world.hand_point_sites]
 
     def affordance_points(self) -> np.ndarray:
-        """True (noise-free, untracked) world positions of the N affordance points."""
+        """True (noise-free, untracked) world positions of the source's N affordance points."""
         return self.tracker.true_points(*self.object_pose())
+
+    def true_affordance_points(self) -> np.ndarray | None:
+        """World positions of N ground-truth affordance points; None without a contact map."""
+        if self._truth_local is None:
+            return None
+        position, rotation = self.object_pose()
+        return self._truth_local @ rotation.T + position
 
     def action_for_ctrl(self, ctrl: np.ndarray) -> np.ndarray:
         """The normalised action in [-1, 1] that commands actuator controls ``ctrl``."""
@@ -273,6 +282,9 @@ class GraspEnv(gym.Env):
         self._rest_com_z = float(data.xipos[self._world.object_body, 2])
         self._warnings_seen = self._warning_count()
         self._steps = 0
+        self._truth_local = (
+            self._truth.points_at_reset(self) if self.asset.has_contact_map else None
+        )
         self.tracker.reset(self.source.points_at_reset(self), *self.object_pose())
         state = self._measure(track=False)
         obs = self._observe(state)
@@ -399,6 +411,14 @@ class GraspEnv(gym.Env):
         hand_object = int(np.count_nonzero(pair == _HAND | _OBJECT))
         object_table = int(np.count_nonzero(pair == _OBJECT | _TABLE))
         com = data.xipos[body].copy()
+        prior_distance = rewards.chamfer_distance(hand, affordance)
+        if self._truth_local is None:
+            affordance_distance = float("nan")
+        elif isinstance(self.source, GroundTruthSource):
+            affordance_distance = prior_distance
+        else:
+            truth = self._truth_local @ rotation.T + position
+            affordance_distance = rewards.chamfer_distance(hand, truth)
         return _State(
             hand_points=hand,
             affordance_points=affordance,
@@ -408,7 +428,8 @@ class GraspEnv(gym.Env):
             object_table_contacts=object_table,
             grabbed=hand_object > 0,
             lifted=bool(object_table == 0 and com[2] - self._rest_com_z > self.config.lift_height),
-            affordance_distance=rewards.chamfer_distance(hand, affordance),
+            prior_distance=prior_distance,
+            affordance_distance=affordance_distance,
         )
 
     def _reward_terms(self, state: _State) -> dict[str, float]:
@@ -416,7 +437,7 @@ class GraspEnv(gym.Env):
         terms = {"success": rewards.success_reward(state.grabbed, state.lifted)}
         if cfg.prior == "graff":
             terms["affordance"] = rewards.hinge_distance_penalty(
-                state.affordance_distance, cfg.distance_threshold
+                state.prior_distance, cfg.distance_threshold
             )
         elif cfg.prior == "com":
             terms["com"] = rewards.com_reward(
@@ -500,7 +521,10 @@ class _State(NamedTuple):
     object_table_contacts: int
     grabbed: bool
     lifted: bool
+    prior_distance: float
+    """Chamfer distance hand points to the source's affordance points (the reward's)."""
     affordance_distance: float
+    """Chamfer distance hand points to the ground-truth affordance points (NaN if unknown)."""
 
 
 def _subtree_mask(model: mujoco.MjModel, root: int) -> np.ndarray:
