@@ -17,12 +17,12 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import numpy as np  # noqa: E402
-from stable_baselines3 import PPO  # noqa: E402
+import numpy as np
+from stable_baselines3 import PPO
 
-from graff.policy.config import TrainConfig  # noqa: E402
-from graff.policy.network import POLICY_KWARGS  # noqa: E402
-from graff.policy.train import _normalizer, make_vec_env  # noqa: E402
+from graff.policy.config import TrainConfig
+from graff.policy.network import POLICY_KWARGS
+from graff.policy.train import make_vec_env, normalize_observations
 
 
 def vec_env_rate(config: TrainConfig, steps: int) -> float:
@@ -45,13 +45,20 @@ def vec_env_rate(config: TrainConfig, steps: int) -> float:
 def training_rate(config: TrainConfig, updates: int) -> float:
     """Steps/s of ``PPO.learn`` (collection + updates), after one warm-up update."""
     ppo = config.ppo
-    venv = _normalizer(make_vec_env(config), config)
+    venv = normalize_observations(make_vec_env(config), config)
     with tempfile.TemporaryDirectory():
         model = PPO(
-            "MultiInputPolicy", venv, n_steps=ppo.n_steps, batch_size=ppo.batch_size,
-            n_epochs=ppo.n_epochs, learning_rate=ppo.learning_rate, ent_coef=ppo.ent_coef,
-            policy_kwargs=POLICY_KWARGS, device=ppo.device, seed=0,
-        )  # fmt: skip
+            "MultiInputPolicy",
+            venv,
+            n_steps=ppo.n_steps,
+            batch_size=ppo.batch_size,
+            n_epochs=ppo.n_epochs,
+            learning_rate=ppo.learning_rate,
+            ent_coef=ppo.ent_coef,
+            policy_kwargs=POLICY_KWARGS,
+            device=ppo.device,
+            seed=0,
+        )
         per_update = ppo.n_steps * venv.num_envs
         model.learn(per_update)
         start = time.perf_counter()

@@ -15,6 +15,7 @@ STAGE_CLIS = (
     "graff.sim.cli",
     "graff.objects.cli",
     "graff.policy.cli",
+    "graff.evaluation.cli",
 )
 """Modules that each define ``register(subparsers)``."""
 

@@ -12,9 +12,16 @@ from pathlib import Path
 from typing import Any
 
 TRACKED_PACKAGES = (
-    "graff", "mujoco", "gymnasium", "gymnasium-robotics", "torch", "stable-baselines3",
-    "segmentation-models-pytorch", "numpy", "trimesh",
-)  # fmt: skip
+    "graff",
+    "mujoco",
+    "gymnasium",
+    "gymnasium-robotics",
+    "torch",
+    "stable-baselines3",
+    "segmentation-models-pytorch",
+    "numpy",
+    "trimesh",
+)
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:

@@ -58,8 +58,10 @@ def test_extractor_follows_the_paper_cnn():
     extractor = GraffExtractor(_space(("image",), channels=4))
     convs = [m for m in extractor.cnn.modules() if isinstance(m, torch.nn.Conv2d)]
     assert [(c.out_channels, c.kernel_size, c.stride) for c in convs] == [
-        (32, (8, 8), (4, 4)), (64, (4, 4), (3, 3)), (32, (3, 3), (1, 1)),
-    ]  # fmt: skip
+        (32, (8, 8), (4, 4)),
+        (64, (4, 4), (3, 3)),
+        (32, (3, 3), (1, 1)),
+    ]
     assert extractor.cnn[-2].out_features == 512
 
 
@@ -88,8 +90,14 @@ def test_bad_training_options(kwargs, message):
 
 
 def _smoke(**overrides) -> TrainConfig:
-    base = dict(objects=("mug",), obs=STATE, ppo_n_envs=1, ppo_n_steps=64,
-                ppo_total_steps=192, ppo_checkpoint_every=64)  # fmt: skip
+    base = dict(
+        objects=("mug",),
+        obs=STATE,
+        ppo_n_envs=1,
+        ppo_n_steps=64,
+        ppo_total_steps=192,
+        ppo_checkpoint_every=64,
+    )
     return TrainConfig.from_preset("smoke", **{**base, **overrides})
 
 
@@ -123,8 +131,13 @@ def test_saved_policy_loads_and_acts_in_a_fresh_process(smoke_run):
         "assert a1.shape == (30,) and np.array_equal(a1, a2)\n"
         "env.step(a1); print('acted')\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "acted" in out.stdout
 
@@ -138,11 +151,32 @@ def test_policy_for_another_observation_space_is_rejected(smoke_run):
 
 def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
     run = tmp_path / "run"
-    cmd = [sys.executable, "-m", "graff.cli", "train", "--preset", "smoke", "--objects", "mug",
-           "--obs", "proprio", "distances", "--n-envs", "1", "--steps", "100000",
-           "--out", str(run), "--no-progress"]  # fmt: skip
-    proc = subprocess.Popen(cmd, env={**os.environ, "MUJOCO_GL": "egl"},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "graff.cli",
+        "train",
+        "--preset",
+        "smoke",
+        "--objects",
+        "mug",
+        "--obs",
+        "proprio",
+        "distances",
+        "--n-envs",
+        "1",
+        "--steps",
+        "100000",
+        "--out",
+        str(run),
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     pointer = run / "checkpoints" / "latest.json"
     deadline = time.time() + 240
     while not pointer.exists() and time.time() < deadline and proc.poll() is None:
@@ -153,10 +187,22 @@ def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
     killed_at = json.loads(pointer.read_text())["step"]
     assert 0 < killed_at < 100000
     out = subprocess.run(
-        [sys.executable, "-m", "graff.cli", "train", "--resume", str(run), "--steps",
-         str(killed_at + 256), "--no-progress"],
-        env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "graff.cli",
+            "train",
+            "--resume",
+            str(run),
+            "--steps",
+            str(killed_at + 256),
+            "--no-progress",
+        ],
+        env={**os.environ, "MUJOCO_GL": "egl"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     final = json.loads(pointer.read_text())["step"]
     assert final >= killed_at + 256

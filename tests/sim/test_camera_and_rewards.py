@@ -27,8 +27,9 @@ def test_project_then_backproject_round_trip():
     pose, K = tilted_pose(), intrinsics(60, 96, 64)
     rng = np.random.default_rng(0)
     # Points in front of the camera (along its -z axis).
-    local = np.column_stack([rng.uniform(-0.1, 0.1, 50), rng.uniform(-0.1, 0.1, 50),
-                             -rng.uniform(0.3, 0.8, 50)])  # fmt: skip
+    local = np.column_stack(
+        [rng.uniform(-0.1, 0.1, 50), rng.uniform(-0.1, 0.1, 50), -rng.uniform(0.3, 0.8, 50)]
+    )
     world = local @ pose.rotation.T + pose.position
     pixels, depth = project(world, pose, K)
     cols, rows = np.floor(pixels).astype(int).T
@@ -52,8 +53,9 @@ def test_intrinsics_match_the_field_of_view():
 def test_affordance_channel_equals_the_distance_transform():
     pose, K = tilted_pose(), intrinsics(60, 64, 64)
     rng = np.random.default_rng(1)
-    local = np.column_stack([rng.uniform(-0.2, 0.2, 20), rng.uniform(-0.2, 0.2, 20),
-                             -rng.uniform(0.4, 0.6, 20)])  # fmt: skip
+    local = np.column_stack(
+        [rng.uniform(-0.2, 0.2, 20), rng.uniform(-0.2, 0.2, 20), -rng.uniform(0.4, 0.6, 20)]
+    )
     world = local @ pose.rotation.T + pose.position
     channel = affordance_channel(world, pose, K, 64, 64, sigma_px=3.0)
     pixels, _ = project(world, pose, K)

@@ -69,8 +69,9 @@ class TrainedPolicy:
         obs = dict(obs)
         if self.obs_rms is not None:
             for key, rms in self.obs_rms.items():
-                obs[key] = np.clip((obs[key] - rms.mean) / np.sqrt(rms.var + 1e-8),
-                                   -CLIP_OBS, CLIP_OBS).astype(np.float32)  # fmt: skip
+                obs[key] = np.clip(
+                    (obs[key] - rms.mean) / np.sqrt(rms.var + 1e-8), -CLIP_OBS, CLIP_OBS
+                ).astype(np.float32)
         action, _ = self.model.predict(obs, deterministic=self.deterministic)
         return action
 

@@ -20,13 +20,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("--prior", choices=PRIORS, default="graff")
-    parser.add_argument("--variant", choices=tuple(VARIANTS), default="full",
-                        help="GRAFF ablation: contact (success reward only), map (+ affordance "
-                             "inputs), full (+ affordance reward)")  # fmt: skip
+    parser.add_argument(
+        "--variant",
+        choices=tuple(VARIANTS),
+        default="full",
+        help="GRAFF ablation: contact (success reward only), map (+ affordance "
+        "inputs), full (+ affordance reward)",
+    )
     parser.add_argument("--objects", nargs="+", default=["mug"], help="objects to train on")
-    parser.add_argument("--obs", nargs="+", choices=OBS_STREAMS,
-                        default=["image", "proprio", "distances"],
-                        help="streams (proprio distances = fast state-only)")  # fmt: skip
+    parser.add_argument(
+        "--obs",
+        nargs="+",
+        choices=OBS_STREAMS,
+        default=["image", "proprio", "distances"],
+        help="streams (proprio distances = fast state-only)",
+    )
     parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
     parser.add_argument("--steps", type=int, default=None, help="total env steps (preset's)")
     parser.add_argument("--n-envs", type=int, default=None, help="parallel envs (preset's)")

@@ -35,11 +35,14 @@ class GraffExtractor(BaseFeaturesExtractor):
         if "image" in keys:
             channels, height, width = observation_space["image"].shape
             conv = nn.Sequential(
-                nn.Conv2d(channels, 32, kernel_size=8, stride=4), nn.ReLU(),
-                nn.Conv2d(32, 64, kernel_size=4, stride=3), nn.ReLU(),
-                nn.Conv2d(64, 32, kernel_size=3, stride=1), nn.ReLU(),
+                nn.Conv2d(channels, 32, kernel_size=8, stride=4),
+                nn.ReLU(),
+                nn.Conv2d(32, 64, kernel_size=4, stride=3),
+                nn.ReLU(),
+                nn.Conv2d(64, 32, kernel_size=3, stride=1),
+                nn.ReLU(),
                 nn.Flatten(),
-            )  # fmt: skip
+            )
             with torch.no_grad():
                 flat = conv(torch.zeros(1, channels, height, width)).shape[1]
             self.cnn = nn.Sequential(conv, nn.Linear(flat, HIDDEN), nn.ReLU())

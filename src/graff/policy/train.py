@@ -45,9 +45,19 @@ logger = logging.getLogger(__name__)
 SUCCESS_HOLD_STEPS = 50
 """An episode succeeds when the object is held off the table for its last 50 steps."""
 EPISODE_FIELDS = (
-    "timesteps", "env", "object", "success", "held_steps", "return", "reward_success",
-    "reward_affordance", "reward_com", "final_affordance_distance", "length", "unstable",
-)  # fmt: skip
+    "timesteps",
+    "env",
+    "object",
+    "success",
+    "held_steps",
+    "return",
+    "reward_success",
+    "reward_affordance",
+    "reward_com",
+    "final_affordance_distance",
+    "length",
+    "unstable",
+)
 
 
 class EpisodeStats(gym.Wrapper):
@@ -104,7 +114,7 @@ def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | Non
     return SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
 
 
-def _normalizer(venv: VecEnv, config: TrainConfig) -> VecNormalize:
+def normalize_observations(venv: VecEnv, config: TrainConfig) -> VecNormalize:
     keys = [k for k in config.obs if k != "image"]
     return VecNormalize(
         venv,
@@ -145,8 +155,14 @@ class EpisodeLogger(BaseCallback):
     def _on_rollout_end(self) -> None:
         if not self._recent:
             return
-        for key in ("success", "held_steps", "reward_success", "reward_affordance",
-                    "reward_com", "final_affordance_distance"):  # fmt: skip
+        for key in (
+            "success",
+            "held_steps",
+            "reward_success",
+            "reward_affordance",
+            "reward_com",
+            "final_affordance_distance",
+        ):
             values = [float(r[key]) for r in self._recent]
             self.logger.record(f"episode/{key}", float(np.nanmean(values)))
 
@@ -195,8 +211,11 @@ class StepRate(BaseCallback):
 
 # ----------------------------------------------------------------- checkpoints
 def _rng_state() -> dict[str, Any]:
-    return {"python": random.getstate(), "numpy": np.random.get_state(),
-            "torch": torch.get_rng_state()}  # fmt: skip
+    return {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": torch.get_rng_state(),
+    }
 
 
 def _set_rng_state(state: dict[str, Any]) -> None:
@@ -210,8 +229,11 @@ def save_checkpoint(model: PPO, run: Path) -> Path:
     folder = run / "checkpoints"
     stem = f"step_{model.num_timesteps:012d}"
     _save_model(model, folder / f"{stem}.zip")
-    extra = {"normalizer": model.get_vec_normalize_env(), "rng": _rng_state(),
-             "num_timesteps": model.num_timesteps}  # fmt: skip
+    extra = {
+        "normalizer": model.get_vec_normalize_env(),
+        "rng": _rng_state(),
+        "num_timesteps": model.num_timesteps,
+    }
     atomic_write(folder / f"{stem}.pkl", lambda tmp: tmp.write_bytes(_dump_extra(extra)))
     write_json(folder / "latest.json", {"step": model.num_timesteps, "stem": stem})
     return folder / f"{stem}.zip"
@@ -255,15 +277,18 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
     run.mkdir(parents=True, exist_ok=True)
-    write_json(run / "config.json", {
-        "train": config.to_dict(),
-        "env_options": env_options(config),
-        "seed": config.seed,
-        "versions": package_versions(),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    })  # fmt: skip
+    write_json(
+        run / "config.json",
+        {
+            "train": config.to_dict(),
+            "env_options": env_options(config),
+            "seed": config.seed,
+            "versions": package_versions(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        },
+    )
     set_random_seed(config.seed)
-    venv = _normalizer(make_vec_env(config), config)
+    venv = normalize_observations(make_vec_env(config), config)
     ppo = config.ppo
     model = PPO(
         "MultiInputPolicy",
@@ -299,12 +324,13 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
         raise FileNotFoundError(f"{run}: no checkpoint to resume from; start again with train")
     model_path, state_path = found
     state = pickle.loads(state_path.read_bytes())
-    venv = _normalizer(make_vec_env(config), config)
+    venv = normalize_observations(make_vec_env(config), config)
     if state["obs_rms"] is not None:
         venv.obs_rms = state["obs_rms"]
         venv.ret_rms = state["ret_rms"]
-    model = PPO.load(model_path, env=venv, device=config.ppo.device,
-                     tensorboard_log=str(run / "tb"))  # fmt: skip
+    model = PPO.load(
+        model_path, env=venv, device=config.ppo.device, tensorboard_log=str(run / "tb")
+    )
     _set_rng_state(state["rng"])
     logger.info("resuming %s at step %d", run, model.num_timesteps)
     return _learn(model, config, run, progress, reset=False)
@@ -312,11 +338,13 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
 
 def _learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
     remaining = config.ppo.total_steps - model.num_timesteps
-    callbacks = CallbackList([
-        EpisodeLogger(run / "episodes.csv"),
-        Checkpointer(run, config.ppo.checkpoint_every),
-        StepRate(),
-    ])  # fmt: skip
+    callbacks = CallbackList(
+        [
+            EpisodeLogger(run / "episodes.csv"),
+            Checkpointer(run, config.ppo.checkpoint_every),
+            StepRate(),
+        ]
+    )
     try:
         if remaining > 0:
             model.learn(

@@ -23,20 +23,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run one 200-step episode and save it as a video a person can watch.",
     )
     _add_env_args(video)
-    video.add_argument("--policy", choices=POLICIES, default="expert",
-                       help="scripted expert, random actions, or holding still")  # fmt: skip
+    video.add_argument(
+        "--policy",
+        choices=POLICIES,
+        default="expert",
+        help="scripted expert, random actions, or holding still",
+    )
     video.add_argument("--seed", type=int, default=0)
     video.add_argument("--yaw", type=float, default=None, help="object yaw in degrees")
-    video.add_argument("--out", type=Path, default=Path("runs/episode.mp4"),
-                       help="output file (.mp4 or .gif)")  # fmt: skip
+    video.add_argument(
+        "--out", type=Path, default=Path("runs/episode.mp4"), help="output file (.mp4 or .gif)"
+    )
     video.set_defaults(func=_video)
 
 
 def _add_env_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--object", default="mug", help="object name, contactdb:NAME or a path")
     parser.add_argument("--prior", default="graff", help="graff, com or none")
-    parser.add_argument("--obs", nargs="+", default=["proprio", "distances"],
-                        help="observation streams: image proprio distances")  # fmt: skip
+    parser.add_argument(
+        "--obs",
+        nargs="+",
+        default=["proprio", "distances"],
+        help="observation streams: image proprio distances",
+    )
 
 
 def _make_env(args: argparse.Namespace, render_mode: str | None = None):
@@ -56,15 +65,22 @@ def _make_env(args: argparse.Namespace, render_mode: str | None = None):
 def _info(args: argparse.Namespace) -> int:
     env = _make_env(args)
     unwrapped = env.unwrapped
-    print(json.dumps({
-        "object": unwrapped.asset.summary(),
-        "observation_space": {k: [list(v.shape), str(v.dtype)]
-                              for k, v in env.observation_space.spaces.items()},
-        "action_space": [list(env.action_space.shape), str(env.action_space.dtype)],
-        "dt_s": unwrapped.dt,
-        "max_episode_steps": env.spec.max_episode_steps,
-        "config": unwrapped.config.to_dict(),
-    }, indent=2))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "object": unwrapped.asset.summary(),
+                "observation_space": {
+                    k: [list(v.shape), str(v.dtype)]
+                    for k, v in env.observation_space.spaces.items()
+                },
+                "action_space": [list(env.action_space.shape), str(env.action_space.dtype)],
+                "dt_s": unwrapped.dt,
+                "max_episode_steps": env.spec.max_episode_steps,
+                "config": unwrapped.config.to_dict(),
+            },
+            indent=2,
+        )
+    )
     env.close()
     return 0
 

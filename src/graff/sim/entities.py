@@ -40,17 +40,31 @@ ARM_NOMINAL_INERTIA = {"ART": 5.0, "ARR": 0.05}
 """Nominal arm mass (kg) and rotational inertia (kg·m²) for critically damped servos."""
 
 HAND_POINT_BODIES = (
-    "ffdistal", "mfdistal", "rfdistal", "lfdistal", "thdistal",
-    "ffproximal", "mfproximal", "rfproximal", "lfproximal",
+    "ffdistal",
+    "mfdistal",
+    "rfdistal",
+    "lfdistal",
+    "thdistal",
+    "ffproximal",
+    "mfproximal",
+    "rfproximal",
+    "lfproximal",
     "palm",
-)  # fmt: skip
+)
 """The M = 10 hand points: 5 fingertips, 4 proximal phalanges, palm (GRAFF, Sec. III-B)."""
 
 HAND_POINT_SITES = (
-    "S_fftip", "S_mftip", "S_rftip", "S_lftip", "S_thtip",
-    "graff_ffproximal", "graff_mfproximal", "graff_rfproximal", "graff_lfproximal",
+    "S_fftip",
+    "S_mftip",
+    "S_rftip",
+    "S_lftip",
+    "S_thtip",
+    "graff_ffproximal",
+    "graff_mfproximal",
+    "graff_rfproximal",
+    "graff_lfproximal",
     "graff_palm",
-)  # fmt: skip
+)
 
 HAND_ROOT_BODY = "forearm"
 OBJECT_BODY = "object"
@@ -128,10 +142,14 @@ def _add_hand_point_sites(spec: mujoco.MjSpec) -> None:
 def add_table(spec: mujoco.MjSpec) -> mujoco.MjsGeom:
     """A fixed table whose top surface is at z = 0."""
     spec.add_texture(
-        name="graff_table_tex", type=mujoco.mjtTexture.mjTEXTURE_2D,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=64, height=64,
-        rgb1=[0.62, 0.55, 0.47], rgb2=[0.58, 0.51, 0.43],
-    )  # fmt: skip
+        name="graff_table_tex",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        width=64,
+        height=64,
+        rgb1=[0.62, 0.55, 0.47],
+        rgb2=[0.58, 0.51, 0.43],
+    )
     mat = spec.add_material(name="graff_table_mat", texrepeat=[6, 6])
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "graff_table_tex"
     table = spec.worldbody.add_body(name="table")

@@ -49,11 +49,14 @@ FALL_HEIGHT_M = -0.05
 VIDEO_SIZE = (480, 480)
 _HAND, _OBJECT, _TABLE = 1, 2, 4
 PERTURBATION_DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
-_UNSTABLE_WARNINGS = np.array([
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-], dtype=int)  # fmt: skip
+_UNSTABLE_WARNINGS = np.array(
+    [
+        mujoco.mjtWarning.mjWARN_BADQACC,
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+    ],
+    dtype=int,
+)
 
 
 @dataclass
@@ -159,9 +162,10 @@ class GraspEnv(gym.Env):
     def _build_world(self, asset: ObjectAsset) -> _World:
         height, width = self.config.image_size
         render = entities.RenderSettings(
-            width=max(width, VIDEO_SIZE[1]), height=max(height, VIDEO_SIZE[0]),
+            width=max(width, VIDEO_SIZE[1]),
+            height=max(height, VIDEO_SIZE[0]),
             fast=self.config.fast_render,
-        )  # fmt: skip
+        )
         spec = entities.build_grasp_spec(
             asset,
             mass=self.config.mass or asset.mass,
@@ -388,8 +392,10 @@ class GraspEnv(gym.Env):
         self.unstable_count += 1
         logger.warning(
             "simulation unstable (object %s, step %d): episode ended; %d so far",
-            self.asset.name, self._steps, self.unstable_count,
-        )  # fmt: skip
+            self.asset.name,
+            self._steps,
+            self.unstable_count,
+        )
         mujoco.mj_resetData(self.model, self.data)  # leave no NaN behind
         mujoco.mj_forward(self.model, self.data)
         self._warnings_seen = self._warning_count()

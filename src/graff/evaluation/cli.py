@@ -1,0 +1,130 @@
+"""``graff evaluate``: success, stability and functionality of any policy."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from graff.evaluation import metrics
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="evaluate policies: success, stability, functionality per object",
+        description=(
+            "Evaluate one or more policies (run directories of graff train, 'expert' or "
+            "'random') over yaws spread evenly in [0, 180] degrees with deterministic "
+            "actions. Several runs (seeds) give mean +- std."
+        ),
+    )
+    parser.add_argument("policies", nargs="+", metavar="RUN_OR_POLICY")
+    parser.add_argument("--objects", nargs="+", help="objects (default: the run's training set)")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per object")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise", action="store_true", help="the paper's noisy sensing/actuation")
+    parser.add_argument("--mass-ratios", type=float, nargs="+", help="m/m0 grid (with scales)")
+    parser.add_argument("--scale-ratios", type=float, nargs="+", help="s/s0 grid (with masses)")
+    parser.add_argument("--affordance-source", choices=("ground_truth", "predicted"))
+    parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
+    parser.add_argument(
+        "--functional-threshold",
+        type=float,
+        default=metrics.FUNCTIONAL_DISTANCE_M,
+        help="Chamfer distance (m) below which a grasp is functional",
+    )
+    parser.add_argument(
+        "--force",
+        type=float,
+        default=metrics.PERTURBATION_FORCE_N,
+        help="perturbation force (N) of the stability test",
+    )
+    parser.add_argument("--out", type=Path, help="write results.json and episodes.csv here")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument("--no-progress", action="store_true")
+    parser.set_defaults(func=_evaluate)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from graff.evaluation.protocol import (
+        EvalConfig,
+        evaluate,
+        mass_scale_grid,
+        mean_and_std_over_runs,
+        policy_factory,
+        write_results,
+    )
+
+    config = EvalConfig(
+        episodes=args.episodes,
+        seed=args.seed,
+        force=args.force,
+        functional_threshold=args.functional_threshold,
+    )
+    if bool(args.mass_ratios) != bool(args.scale_ratios):
+        raise ValueError("give both --mass-ratios and --scale-ratios for the robustness grid")
+    results = []
+    for spec in args.policies:
+        if spec not in ("expert", "random") and not Path(spec).exists():
+            raise FileNotFoundError(f"{spec}: no such run directory (or use expert / random)")
+        make_policy, trained_options = policy_factory(spec)
+        options = _eval_options(trained_options, args)
+        objects = args.objects or list(trained_options.get("object", ["mug"]))
+        progress = not args.no_progress
+        if args.mass_ratios:
+            grid = mass_scale_grid(
+                make_policy, objects, args.mass_ratios, args.scale_ratios, options, config, progress
+            )
+            result = {"policy": spec, "grid": grid, "config": config.__dict__}
+        else:
+            result = {"policy": spec, **evaluate(make_policy, objects, options, config, progress)}
+        results.append(result)
+    summary: dict[str, Any] = (
+        results[0]
+        if len(results) == 1
+        else {
+            "runs": [{k: v for k, v in r.items() if k != "episodes"} for r in results],
+            "mean_std": mean_and_std_over_runs(results) if "mean" in results[0] else None,
+        }
+    )
+    if args.out:
+        write_results(summary if len(results) > 1 else results[0], args.out)
+    printable = {k: v for k, v in summary.items() if k != "episodes"}
+    if args.json:
+        print(json.dumps(printable, indent=2, default=str))
+    else:
+        _print_table(results)
+    return 0
+
+
+def _eval_options(trained: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    options = {k: v for k, v in trained.items() if k != "object"}
+    if args.noise:
+        options["noise"] = "paper"
+    if args.affordance_source:
+        options["affordance_source"] = args.affordance_source
+    if args.affordance_checkpoint:
+        options["affordance_checkpoint"] = args.affordance_checkpoint
+    return options
+
+
+def _print_table(results: list[dict[str, Any]]) -> None:
+    for result in results:
+        print(f"policy: {result['policy']}")
+        if "grid" in result:
+            print(f"{'m/m0':>6} {'s/s0':>6} {'success':>8} {'stability':>9} {'function':>8}")
+            for row in result["grid"]:
+                print(
+                    f"{row['mass_ratio']:6.2f} {row['scale_ratio']:6.2f} {row['success']:8.2f} "
+                    f"{row['stability']:9.2f} {row['functionality']:8.2f}"
+                )
+            continue
+        print(f"{'object':<20} {'success':>8} {'stability':>9} {'function':>8} {'aff dist':>8}")
+        rows = {**result["per_object"], "MEAN": result["mean"]}
+        for name, row in rows.items():
+            print(
+                f"{name:<20} {row['success']:8.2f} {row['stability']:9.2f} "
+                f"{row['functionality']:8.2f} {row['final_affordance_distance']:8.3f}"
+            )

@@ -1,0 +1,88 @@
+"""GRAFF's three grasp metrics (Sec. IV) as small functions on an episode's record.
+
+- **Success**: the object is held off the table (hand contact, no table contact, lifted) for
+  at least the last 50 of the 200 steps.
+- **Stability**: after the episode, a force (default 1 N) pushes the object along each of
+  six orthogonal directions for 50 steps, each from the end-of-episode state; the grasp is
+  stable if it holds through all six.
+- **Functionality**: a successful grasp whose hand points lie within a Chamfer-distance
+  threshold of the ground-truth affordance region.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+HOLD_STEPS = 50
+PERTURBATION_FORCE_N = 1.0
+PERTURBATION_STEPS = 50
+FUNCTIONAL_DISTANCE_M = 0.06
+"""Default Chamfer-distance threshold (m) of the functionality metric (configurable)."""
+
+
+def grasp_success(held: Sequence[bool], hold_steps: int = HOLD_STEPS) -> bool:
+    """True when the last ``hold_steps`` entries of the per-step ``held`` flags are all True."""
+    held = list(held)
+    return len(held) >= hold_steps and all(held[-hold_steps:])
+
+
+def grasp_functional(success: bool, affordance_distance: float, threshold: float) -> bool:
+    """True for a successful grasp within ``threshold`` of the true affordance region.
+
+    A NaN distance (object without a ground-truth contact map) is never functional.
+    """
+    return bool(success and np.isfinite(affordance_distance) and affordance_distance <= threshold)
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """What one evaluation episode measured."""
+
+    object: str
+    yaw: float
+    seed: int
+    success: bool
+    stable: bool
+    functional: bool
+    held_steps: int
+    """Consecutive held steps at the end of the episode."""
+    affordance_distance: float
+    return_: float
+    unstable: bool
+
+    def as_row(self) -> dict:
+        row = dict(self.__dict__)
+        row["return"] = row.pop("return_")
+        return row
+
+
+def summarise(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
+    """Rates over episodes.
+
+    ``success`` and ``stability`` are shares of all episodes; ``functionality`` is the share
+    of successful grasps that are functional (0 when none succeeded), and
+    ``functional_grasps`` the share of all episodes that are functional grasps.
+    """
+    n = len(outcomes)
+    if n == 0:
+        raise ValueError("no episodes to summarise")
+    successes = sum(o.success for o in outcomes)
+    functional = sum(o.functional for o in outcomes)
+    distances = [o.affordance_distance for o in outcomes]
+    return {
+        "episodes": n,
+        "success": successes / n,
+        "stability": sum(o.stable for o in outcomes) / n,
+        "functionality": functional / successes if successes else 0.0,
+        "functional_grasps": functional / n,
+        "final_affordance_distance": _nanmean(distances),
+        "unstable": sum(o.unstable for o in outcomes) / n,
+    }
+
+
+def _nanmean(values: Sequence[float]) -> float:
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")

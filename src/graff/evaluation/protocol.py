@@ -1,0 +1,245 @@
+"""The evaluation protocol (GRAFF, Sec. IV), for any policy: learned, scripted or random.
+
+Per object: ``episodes`` episodes with yaws spread evenly over [0°, 180°], deterministic
+actions, then success, stability and functionality (see :mod:`graff.evaluation.metrics`).
+Conditions are environment options: noisy sensing/actuation (``noise="paper"``), a mass x
+scale grid, novel objects with the ``predicted`` affordance source.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+import graff  # noqa: F401  (registers graff/Grasp-v0)
+from graff.evaluation import metrics
+from graff.io import atomic_write, write_json
+from graff.sim.video import FunctionPolicy, Policy
+
+logger = logging.getLogger(__name__)
+
+PolicyFactory = Callable[[gym.Env], Policy]
+"""Builds a policy for an env (scripted policies need the env's privileged state)."""
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Evaluation protocol settings (the paper's defaults)."""
+
+    episodes: int = 100
+    seed: int = 0
+    hold_steps: int = metrics.HOLD_STEPS
+    force: float = metrics.PERTURBATION_FORCE_N
+    perturb_steps: int = metrics.PERTURBATION_STEPS
+    functional_threshold: float = metrics.FUNCTIONAL_DISTANCE_M
+    stability: bool = True
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.force < 0 or self.perturb_steps < 1 or self.hold_steps < 1:
+            raise ValueError("force must be >= 0; perturb_steps and hold_steps >= 1")
+
+
+def evenly_spread_yaws(episodes: int, low: float = 0.0, high: float = 180.0) -> np.ndarray:
+    """``episodes`` yaws (degrees) spread evenly over [low, high], both ends included."""
+    if episodes == 1:
+        return np.array([(low + high) / 2])
+    return np.linspace(low, high, episodes)
+
+
+# ------------------------------------------------------------------- episodes
+def run_episode(
+    env: gym.Env, policy: Policy, seed: int, yaw: float, config: EvalConfig
+) -> metrics.EpisodeOutcome:
+    """Run one episode, then the stability test on a successful grasp."""
+    obs, info = env.reset(seed=seed, options={"yaw": float(yaw)})
+    policy.reset()
+    held: list[bool] = []
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
+        held.append(bool(info["success"]))
+        total += float(reward)
+        done = terminated or truncated
+    success = metrics.grasp_success(held, config.hold_steps)
+    stable = (
+        success and config.stability and stability_test(env, config.force, config.perturb_steps)
+    )
+    streak = next((i for i, h in enumerate(reversed(held)) if not h), len(held))
+    return metrics.EpisodeOutcome(
+        object=info["object"],
+        yaw=float(yaw),
+        seed=seed,
+        success=success,
+        stable=bool(stable),
+        functional=metrics.grasp_functional(
+            success, info["affordance_distance"], config.functional_threshold
+        ),
+        held_steps=streak,
+        affordance_distance=float(info["affordance_distance"]),
+        return_=total,
+        unstable=bool(info["unstable"]),
+    )
+
+
+def stability_test(env: gym.Env, force: float, steps: int) -> bool:
+    """Push the held object along each of the six axes, each from the same state."""
+    unwrapped = env.unwrapped
+    model, data = unwrapped.model, unwrapped.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    try:
+        for direction in range(6):
+            mujoco.mj_setState(model, data, state, spec)
+            mujoco.mj_forward(model, data)
+            if not unwrapped.perturb(direction, force=force, steps=steps)["held"]:
+                return False
+        return True
+    finally:
+        mujoco.mj_setState(model, data, state, spec)
+        mujoco.mj_forward(model, data)
+
+
+# -------------------------------------------------------------------- objects
+def evaluate(
+    make_policy: PolicyFactory,
+    objects: Sequence[str],
+    env_options: dict[str, Any] | None = None,
+    config: EvalConfig | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Evaluate a policy on each object; returns per-object metrics, their mean and episodes."""
+    config = config or EvalConfig()
+    env_options = {k: v for k, v in (env_options or {}).items() if k != "object"}
+    yaws = evenly_spread_yaws(config.episodes)
+    per_object, episodes = {}, []
+    bar = tqdm(
+        total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
+    )
+    for name in objects:
+        env = gym.make("graff/Grasp-v0", object=name, **env_options)
+        policy = make_policy(env)
+        outcomes = []
+        for k, yaw in enumerate(yaws):
+            outcomes.append(run_episode(env, policy, config.seed + k, yaw, config))
+            bar.update()
+        env.close()
+        per_object[outcomes[0].object] = metrics.summarise(outcomes)
+        episodes.extend(o.as_row() for o in outcomes)
+    bar.close()
+    return {
+        "per_object": per_object,
+        "mean": mean_over(per_object.values()),
+        "episodes": episodes,
+        "config": asdict(config),
+        "env_options": env_options,
+    }
+
+
+def mean_over(rows: Sequence[dict[str, float]] | Any) -> dict[str, float]:
+    """Key-wise mean of metric dicts (episode counts are summed)."""
+    rows = list(rows)
+    if not rows:
+        return {}
+    out = {}
+    for key in rows[0]:
+        values = [r[key] for r in rows]
+        out[key] = float(np.sum(values)) if key == "episodes" else float(np.nanmean(values))
+    return out
+
+
+def mean_and_std_over_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean and standard deviation over several runs (seeds) of each mean metric."""
+    keys = [k for k in results[0]["mean"] if k != "episodes"]
+    return {
+        key: {
+            "mean": float(np.mean([r["mean"][key] for r in results])),
+            "std": float(np.std([r["mean"][key] for r in results])),
+        }
+        for key in keys
+    }
+
+
+def mass_scale_grid(
+    make_policy: PolicyFactory,
+    objects: Sequence[str],
+    mass_ratios: Sequence[float],
+    scale_ratios: Sequence[float],
+    env_options: dict[str, Any] | None = None,
+    config: EvalConfig | None = None,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """The paper's robustness study: metrics over m/m0 x s/s0 (m0 = the object's mass)."""
+    from graff.objects.registry import resolve_object
+
+    base = dict(env_options or {})
+    rows = []
+    for mass_ratio, scale_ratio in itertools.product(mass_ratios, scale_ratios):
+        per_object = {}
+        for name in objects:
+            asset = resolve_object(name, contactdb_root=base.get("contactdb_root"))
+            options = {**base, "mass": asset.mass * mass_ratio, "scale": asset.scale * scale_ratio}
+            result = evaluate(make_policy, [name], options, config, progress=progress)
+            per_object.update(result["per_object"])
+        rows.append(
+            {"mass_ratio": mass_ratio, "scale_ratio": scale_ratio, **mean_over(per_object.values())}
+        )
+    return rows
+
+
+# ------------------------------------------------------------------- policies
+def policy_factory(spec: str, deterministic: bool = True) -> tuple[PolicyFactory, dict[str, Any]]:
+    """A policy factory and its training env options from ``spec``.
+
+    ``spec`` is a run directory or checkpoint (a trained PPO policy), ``expert`` (the
+    scripted expert) or ``random``.
+    """
+    if spec == "expert":
+        from graff.baselines.expert import ScriptedExpert
+
+        return ScriptedExpert, {}
+    if spec == "random":
+
+        def random_policy(env: gym.Env) -> Policy:
+            space = env.action_space
+            space.seed(0)
+            return FunctionPolicy(lambda obs: space.sample())
+
+        return random_policy, {}
+    from graff.policy.agent import TrainedPolicy
+
+    trained = TrainedPolicy(spec, deterministic=deterministic)
+
+    def make(env: gym.Env) -> Policy:
+        trained.check_compatible(env.observation_space)
+        return trained
+
+    return make, trained.env_options
+
+
+def write_results(result: dict[str, Any], out: str | Path) -> None:
+    """``results.json`` and ``episodes.csv`` in ``out``, written atomically."""
+    out = Path(out)
+    write_json(out / "results.json", {k: v for k, v in result.items() if k != "episodes"})
+    rows = result.get("episodes", [])
+    if rows:
+
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+
+        atomic_write(out / "episodes.csv", write)

@@ -1,0 +1,76 @@
+"""The three grasp metrics on hand-made cases, and the protocol's bookkeeping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graff.evaluation import metrics
+from graff.evaluation.protocol import EvalConfig, evenly_spread_yaws, mean_and_std_over_runs
+
+
+def outcome(success=True, stable=True, functional=True, distance=0.03):
+    return metrics.EpisodeOutcome(
+        object="mug",
+        yaw=0.0,
+        seed=0,
+        success=success,
+        stable=stable,
+        functional=functional,
+        held_steps=200 if success else 0,
+        affordance_distance=distance,
+        return_=1.0,
+        unstable=False,
+    )
+
+
+def test_success_needs_the_last_50_steps_held():
+    assert metrics.grasp_success([False] * 150 + [True] * 50)
+    assert not metrics.grasp_success([False] * 151 + [True] * 49)
+    dropped_after_30 = [False] * 100 + [True] * 30 + [False] * 70
+    assert not metrics.grasp_success(dropped_after_30)
+    assert not metrics.grasp_success([True] * 49)
+
+
+def test_functionality_needs_success_and_a_close_affordance():
+    assert metrics.grasp_functional(True, 0.03, threshold=0.06)
+    assert not metrics.grasp_functional(True, 0.09, threshold=0.06)  # non-functional part
+    assert not metrics.grasp_functional(False, 0.01, threshold=0.06)
+    assert not metrics.grasp_functional(True, math.nan, threshold=0.06)  # no ground truth
+
+
+def test_summary_rates():
+    rows = [
+        outcome(),
+        outcome(functional=False, distance=0.1),
+        outcome(False, False, False),
+        outcome(False, False, False),
+    ]
+    summary = metrics.summarise(rows)
+    assert summary["episodes"] == 4
+    assert summary["success"] == 0.5 and summary["stability"] == 0.5
+    assert summary["functionality"] == 0.5  # among successful grasps
+    assert summary["functional_grasps"] == 0.25
+    assert summary["final_affordance_distance"] == pytest.approx(np.mean([0.03, 0.1, 0.03, 0.03]))
+    with pytest.raises(ValueError, match="no episodes"):
+        metrics.summarise([])
+
+
+def test_yaws_spread_evenly_over_0_to_180():
+    yaws = evenly_spread_yaws(100)
+    assert yaws[0] == 0 and yaws[-1] == 180 and len(yaws) == 100
+    assert np.allclose(np.diff(yaws), 180 / 99)
+
+
+def test_mean_and_std_over_runs():
+    runs = [{"mean": {"episodes": 10, "success": 0.2}}, {"mean": {"episodes": 10, "success": 0.4}}]
+    result = mean_and_std_over_runs(runs)
+    assert result["success"]["mean"] == pytest.approx(0.3)
+    assert result["success"]["std"] == pytest.approx(0.1)
+
+
+def test_bad_protocol_settings():
+    with pytest.raises(ValueError, match="episodes must be >= 1"):
+        EvalConfig(episodes=0)
