@@ -247,6 +247,19 @@ def check_mesh(mesh: trimesh.Trimesh, what: str, require_watertight: bool) -> No
             raise AssetError(f"{what}: collision piece is not watertight")
         if mesh.volume <= 1e-12:
             raise AssetError(f"{what}: collision piece has no volume")
+        if not is_convex_piece(mesh):
+            raise AssetError(
+                f"{what}: collision piece is not convex (MuJoCo would collide with its hull)"
+            )
+
+
+def is_convex_piece(mesh: trimesh.Trimesh, rtol: float = 1e-4) -> bool:
+    """True when a closed mesh fills its convex hull (up to ``rtol`` of the volume).
+
+    Tolerant of the float32 rounding of vertices, unlike ``trimesh``'s exact face test.
+    """
+    hull = mesh.convex_hull.volume
+    return bool(hull > 0 and abs(hull - mesh.volume) <= rtol * hull)
 
 
 def load_mesh(path: str | Path) -> trimesh.Trimesh:

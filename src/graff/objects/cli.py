@@ -1,0 +1,124 @@
+"""``graff objects``: list, show, export and import object assets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from graff.objects.mesh_import import DEFAULT_SIZE, import_mesh
+from graff.objects.registry import list_objects, resolve_object
+
+_SPEC_HELP = (
+    "object: a built-in name (mug, or mug-3 for seed 3), contactdb:NAME, an exported "
+    "object folder or a mesh file"
+)
+_TABLE_COLUMNS = (
+    ("name", "name"),
+    ("category", "category"),
+    ("split", "split"),
+    ("source", "source"),
+    ("pieces", "pieces"),
+    ("affordance_points", "affordance points"),
+)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``objects`` command group to the ``graff`` parser."""
+    parser = subparsers.add_parser(
+        "objects",
+        help="object assets: list, show, export, import",
+        description="Object assets: built-in procedural objects, ContactDB scans, meshes.",
+    )
+    actions = parser.add_subparsers(dest="objects_command", metavar="ACTION", required=True)
+
+    listing = actions.add_parser(
+        "list",
+        help="list available objects",
+        description="One row per built-in category (seed 0) and per ContactDB object found.",
+    )
+    listing.add_argument("--json", action="store_true", help="print a JSON list of summaries")
+    _add_contactdb_option(listing)
+    listing.set_defaults(func=_list)
+
+    show = actions.add_parser(
+        "show",
+        help="render an object with its contact map",
+        description="Render an object's mesh, coloured by contact (grey 0 to red 1), to a PNG.",
+    )
+    show.add_argument("name", help=_SPEC_HELP)
+    show.add_argument("--out", required=True, type=Path, metavar="FILE.png", help="image to write")
+    _add_contactdb_option(show)
+    show.set_defaults(func=_show)
+
+    export = actions.add_parser(
+        "export",
+        help="write an object as an asset folder",
+        description="Write an object (mesh, contact map, collision pieces) as an asset folder.",
+    )
+    export.add_argument("name", help=_SPEC_HELP)
+    export.add_argument("dir", type=Path, help="folder to write (created)")
+    _add_contactdb_option(export)
+    export.set_defaults(func=_export)
+
+    mesh = actions.add_parser(
+        "import",
+        help="import a mesh file as a novel object",
+        description=(
+            "Import an OBJ/STL/PLY/GLB mesh: stable rest pose, size normalisation, convex "
+            "decomposition (CoACD, cached). Writes an asset folder without a contact map."
+        ),
+    )
+    mesh.add_argument("mesh", type=Path, help="mesh file (.obj, .stl, .ply, .glb)")
+    mesh.add_argument("--name", help="object name (default: the file's stem)")
+    mesh.add_argument("--out", required=True, type=Path, metavar="DIR", help="folder to write")
+    mesh.add_argument(
+        "--size",
+        type=float,
+        default=DEFAULT_SIZE,
+        help=f"longest extent in metres (default: {DEFAULT_SIZE})",
+    )
+    mesh.set_defaults(func=_import)
+
+
+def _add_contactdb_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--contactdb",
+        type=Path,
+        metavar="ROOT",
+        help="ContactDB folder (default: $GRAFF_CONTACTDB or ../shared/contactdb)",
+    )
+
+
+def _list(args: argparse.Namespace) -> int:
+    rows = list_objects(args.contactdb)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    table = [[str(row[key]) for key, _ in _TABLE_COLUMNS] for row in rows]
+    headers = [title for _, title in _TABLE_COLUMNS]
+    widths = [max(len(cell) for cell in column) for column in zip(headers, *table, strict=True)]
+    for line in (headers, *table):
+        cells = (cell.ljust(width) for cell, width in zip(line, widths, strict=True))
+        print("  ".join(cells).rstrip())
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from graff.objects.render import render_asset  # imports matplotlib: only when drawing
+
+    asset = resolve_object(args.name, contactdb_root=args.contactdb)
+    print(render_asset(asset, args.out, title=asset.name))
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    asset = resolve_object(args.name, contactdb_root=args.contactdb)
+    print(asset.save(args.dir))
+    return 0
+
+
+def _import(args: argparse.Namespace) -> int:
+    asset = import_mesh(args.mesh, name=args.name, size=args.size)
+    print(asset.save(args.out))
+    return 0
