@@ -45,6 +45,51 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--no-progress", action="store_true")
     parser.set_defaults(func=_evaluate)
+    register_experiment(subparsers)
+
+
+def register_experiment(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "experiment",
+        help="run a grid of methods x seeds x conditions x objects, then a report",
+        description=(
+            "Train every method x seed of GRID.yaml, evaluate each on every object and "
+            "condition, collect results.csv/json and write report/report.md. Finished "
+            "cells are skipped, so an interrupted grid resumes."
+        ),
+    )
+    parser.add_argument("grid", type=Path, metavar="GRID.yaml")
+    parser.add_argument("--out", type=Path, help="output folder (default runs/<grid name>)")
+    parser.add_argument("--address", help="Ray cluster address ('local' starts one here)")
+    parser.add_argument("--no-report", action="store_true", help="skip the report")
+    parser.set_defaults(func=_experiment)
+
+    report = subparsers.add_parser(
+        "report", help="(re)write the figures and report.md of a finished grid"
+    )
+    report.add_argument("out", type=Path, metavar="GRID_OUT")
+    report.add_argument("--no-videos", action="store_true", help="skip recording videos")
+    report.set_defaults(func=_report)
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from graff.evaluation.experiment import GridSpec, run_grid
+    from graff.evaluation.report import write_report
+
+    spec = GridSpec.from_file(args.grid)
+    out = args.out or Path("runs") / spec.name
+    table = run_grid(spec, out, address=args.address)
+    print(f"results: {table}")
+    if not args.no_report:
+        print(f"report: {write_report(out)}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from graff.evaluation.report import write_report
+
+    print(f"report: {write_report(args.out, videos=not args.no_videos)}")
+    return 0
 
 
 def _evaluate(args: argparse.Namespace) -> int:

@@ -10,6 +10,7 @@ A grid file (YAML)::
     eval_objects: {seen: [mug], novel: [axe]}   # optional; default: seen = objects
     train: {preset: cpu, steps: 50000, obs: [proprio, distances]}
     eval: {episodes: 20}
+    robustness: {mass_ratios: [0.5, 1, 2], scale_ratios: [0.8, 1, 1.2], episodes: 5}  # optional
 
 Each training run is a cell ``runs/<method>-s<seed>``; each evaluation chunk a cell
 ``evals/<method>-s<seed>-<condition>-<object>.json``. Finished cells are skipped, so an
@@ -43,9 +44,20 @@ METHODS: dict[str, dict[str, str] | None] = {
     "expert": None,  # the scripted expert: evaluated, not trained
 }
 CONDITIONS: dict[str, dict[str, Any]] = {"clean": {}, "noisy": {"noise": "paper"}}
-GRID_KEYS = {"name", "methods", "seeds", "conditions", "objects", "eval_objects", "train", "eval"}
+GRID_KEYS = {
+    "name",
+    "methods",
+    "seeds",
+    "conditions",
+    "objects",
+    "eval_objects",
+    "train",
+    "eval",
+    "robustness",
+}
 TRAIN_KEYS = {"preset", "steps", "obs", "n_envs"}
 EVAL_KEYS = {"episodes", "functional_threshold", "force"}
+ROBUSTNESS_KEYS = {"mass_ratios", "scale_ratios", "episodes", "methods"}
 TABLE_FIELDS = (
     "method",
     "seed",
@@ -76,6 +88,7 @@ class GridSpec:
     eval_objects: dict[str, tuple[str, ...]] = field(default_factory=dict)
     train: dict[str, Any] = field(default_factory=dict)
     eval: dict[str, Any] = field(default_factory=dict)
+    robustness: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_file(cls, path: str | Path) -> GridSpec:
@@ -95,6 +108,7 @@ class GridSpec:
         _check_keys(raw, GRID_KEYS, where)
         _check_keys(raw.get("train", {}), TRAIN_KEYS, f"{where}: train")
         _check_keys(raw.get("eval", {}), EVAL_KEYS, f"{where}: eval")
+        _check_keys(raw.get("robustness") or {}, ROBUSTNESS_KEYS, f"{where}: robustness")
         methods = tuple(raw.get("methods", ()))
         unknown = [m for m in methods if m not in METHODS]
         if not methods or unknown:
@@ -116,6 +130,7 @@ class GridSpec:
             eval_objects=eval_objects or {"seen": objects},
             train=dict(raw.get("train", {})),
             eval=dict(raw.get("eval", {})),
+            robustness=dict(raw.get("robustness") or {}),
         )
 
 
@@ -192,6 +207,36 @@ def eval_cell(
     return str(path)
 
 
+def robustness_cell(spec_dict: dict[str, Any], method: str, out: str) -> str:
+    """The mass x scale study of one method's seed-0 policy on the seen objects."""
+    from graff.evaluation.protocol import EvalConfig, mass_scale_grid, policy_factory
+
+    spec = GridSpec(**spec_dict)
+    path = Path(out) / "robustness" / f"{method}.json"
+    if path.is_file():
+        return str(path)
+    seed = spec.seeds[0]
+    source = (
+        "expert" if METHODS[method] is None else str(Path(out) / "runs" / run_name(method, seed))
+    )
+    make_policy, options = policy_factory(source)
+    options = {k: v for k, v in options.items() if k != "object"}
+    settings = spec.robustness
+    config = EvalConfig(episodes=int(settings.get("episodes", 5)), seed=seed * 1000)
+    objects = spec.eval_objects.get("seen", spec.objects)
+    grid = mass_scale_grid(
+        make_policy,
+        objects,
+        settings.get("mass_ratios", (0.5, 1.0, 2.0)),
+        settings.get("scale_ratios", (0.8, 1.0, 1.2)),
+        options,
+        config,
+        progress=False,
+    )
+    write_json(path, {"method": method, "seed": seed, "objects": list(objects), "grid": grid})
+    return str(path)
+
+
 # ---------------------------------------------------------------------- grids
 def run_grid(spec: GridSpec, out: str | Path, address: str | None = None) -> Path:
     """Run every cell not yet done; collect ``results.csv``; returns its path."""
@@ -210,6 +255,10 @@ def run_grid(spec: GridSpec, out: str | Path, address: str | None = None) -> Pat
     ]
     _execute([(train_cell, (spec_dict, m, s, str(out))) for m, s in trained], "train", address)
     _execute([(eval_cell, (spec_dict, *cell, str(out))) for cell in evals], "evaluate", address)
+    if spec.robustness:
+        methods = spec.robustness.get("methods", spec.methods)
+        cells = [(robustness_cell, (spec_dict, m, str(out))) for m in methods]
+        _execute(cells, "robustness", address)
     return collect(spec, out)
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3 import PPO
 
 from graff.io import read_json
@@ -38,6 +39,8 @@ class TrainedPolicy:
             model_path, stats_path = path, path.with_suffix(".pkl")
         if not model_path.is_file():
             raise FileNotFoundError(f"{model_path}: policy not found (has training finished?)")
+        # One observation at a time: extra threads only contend with the simulator.
+        torch.set_num_threads(1)
         self.model = PPO.load(model_path, device=device)
         self.obs_rms = (
             pickle.loads(stats_path.read_bytes())["obs_rms"] if stats_path.is_file() else None

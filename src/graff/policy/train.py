@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import os
 import pickle
 import random
 import time
@@ -338,6 +339,8 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
 
 def _learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
     remaining = config.ppo.total_steps - model.num_timesteps
+    # Leave the cores to the env workers; the learner gets what is left (at least one).
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) - config.ppo.n_envs))
     callbacks = CallbackList(
         [
             EpisodeLogger(run / "episodes.csv"),

@@ -223,7 +223,7 @@ EGO_CAMERA_LOOK = (0.0, 0.80, -0.20)
 """Point the egocentric camera looks at, relative to the forearm origin.
 
 About 68° down: at 45° the extended fingers hide the object at t = 0."""
-THIRD_PERSON_POSE = ((0.45, -0.55, 0.45), (0.0, -0.05, 0.05))
+THIRD_PERSON_POSE = ((0.50, 0.30, 0.38), (-0.02, -0.10, 0.08))
 """Fixed camera position and the point it looks at (world, m)."""
 
 

@@ -1,0 +1,293 @@
+"""Figures and a Markdown report for an experiment grid.
+
+From a grid's output folder (see :mod:`graff.evaluation.experiment`) this writes, under
+``report/``: bars of success / stability / functionality per method for seen and novel
+objects (as the paper's Fig. 4), training curves of success against samples with the
+samples-to-30 %-success ratio between methods, the mass x scale robustness surface (Fig. 5),
+videos (MP4 and GIF) of chosen episodes, and ``report.md`` gathering them.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from graff.io import atomic_write, read_json
+
+logger = logging.getLogger(__name__)
+
+METRICS = ("success", "stability", "functionality")
+SUCCESS_LEVEL = 0.30
+"""The success rate at which sample efficiency is compared (the paper's 3x claim)."""
+CURVE_WINDOW = 20
+"""Episodes in the rolling mean of the training success curve."""
+
+
+# ------------------------------------------------------------------ tables
+def read_results(out: Path) -> list[dict[str, Any]]:
+    path = out / "results.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no grid results (run graff experiment first)")
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for key in (*METRICS, "final_affordance_distance", "episodes"):
+            row[key] = float(row[key])
+        row["seed"] = int(row["seed"])
+    return rows
+
+
+def aggregate(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str], dict[str, tuple]]:
+    """(method, condition, split) -> metric -> (mean, std) over seeds of per-seed means."""
+    per_seed: dict[tuple, dict[int, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for row in rows:
+        per_seed[(row["method"], row["condition"], row["split"])][row["seed"]].append(row)
+    table = {}
+    for key, seeds in per_seed.items():
+        stats = {}
+        for metric in (*METRICS, "final_affordance_distance"):
+            means = [np.mean([r[metric] for r in group]) for group in seeds.values()]
+            stats[metric] = (float(np.mean(means)), float(np.std(means)), len(means))
+        table[key] = stats
+    return table
+
+
+# ----------------------------------------------------------------- figures
+def plot_bars(table: dict, condition: str, path: Path) -> Path:
+    """Success / stability / functionality per method, one panel per split."""
+    splits = sorted({split for (_, c, split) in table if c == condition})
+    methods = list(dict.fromkeys(m for (m, c, _) in table if c == condition))
+    fig, axes = plt.subplots(1, len(splits), figsize=(4.5 * len(splits), 3.4), squeeze=False)
+    width = 0.8 / len(methods)
+    for ax, split in zip(axes[0], splits, strict=True):
+        for i, method in enumerate(methods):
+            stats = table.get((method, condition, split))
+            if stats is None:
+                continue
+            means = [100 * stats[m][0] for m in METRICS]
+            stds = [100 * stats[m][1] for m in METRICS]
+            x = np.arange(len(METRICS)) + (i - (len(methods) - 1) / 2) * width
+            ax.bar(x, means, width, yerr=stds, capsize=3, label=method)
+        ax.set_xticks(np.arange(len(METRICS)), METRICS)
+        ax.set_ylim(0, 100)
+        ax.set_ylabel("%")
+        ax.set_title(f"{split} objects ({condition})")
+    axes[0][0].legend(fontsize=8)
+    return _save(fig, path)
+
+
+def training_curves(
+    out: Path, methods: list[str]
+) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
+    """Per method, per seed: (timesteps, rolling success) from each run's episodes.csv."""
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for method in methods:
+        for run in sorted((out / "runs").glob(f"{method}-s*")):
+            path = run / "episodes.csv"
+            if not path.is_file():
+                continue
+            with path.open() as f:
+                rows = list(csv.DictReader(f))
+            if not rows:
+                continue
+            steps = np.array([int(r["timesteps"]) for r in rows])
+            success = np.array([r["success"] == "True" for r in rows], dtype=float)
+            window = min(CURVE_WINDOW, len(success))
+            rolling = np.convolve(success, np.ones(window) / window, mode="valid")
+            curves.setdefault(method, []).append((steps[window - 1 :], rolling))
+    return curves
+
+
+def samples_to_level(curve: tuple[np.ndarray, np.ndarray], level: float) -> float | None:
+    """First timestep at which the rolling success reaches ``level`` (None if never)."""
+    steps, success = curve
+    reached = np.flatnonzero(success >= level)
+    return float(steps[reached[0]]) if len(reached) else None
+
+
+def plot_curves(curves: dict, path: Path) -> tuple[Path, dict[str, float | None]]:
+    """Success against samples (mean over seeds); returns the samples to 30 % success."""
+    fig, ax = plt.subplots(figsize=(5.5, 3.4))
+    to_level: dict[str, float | None] = {}
+    for method, runs in curves.items():
+        grid = np.linspace(0, max(s[-1] for s, _ in runs), 100)
+        values = np.array([np.interp(grid, s, v, left=0.0) for s, v in runs])
+        ax.plot(grid, 100 * values.mean(axis=0), label=method)
+        if len(runs) > 1:
+            ax.fill_between(
+                grid,
+                100 * (values.mean(0) - values.std(0)),
+                100 * (values.mean(0) + values.std(0)),
+                alpha=0.2,
+            )
+        hits = [samples_to_level(r, SUCCESS_LEVEL) for r in runs]
+        to_level[method] = float(np.mean(hits)) if all(h is not None for h in hits) else None
+    ax.axhline(100 * SUCCESS_LEVEL, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("environment steps (samples)")
+    ax.set_ylabel(f"training success % (rolling {CURVE_WINDOW} episodes)")
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8)
+    return _save(fig, path), to_level
+
+
+def plot_robustness(rows: list[dict[str, Any]], method: str, path: Path) -> Path:
+    """Success over the mass x scale grid as a heat map (the paper's Fig. 5)."""
+    masses = sorted({r["mass_ratio"] for r in rows})
+    scales = sorted({r["scale_ratio"] for r in rows})
+    grid = np.full((len(masses), len(scales)), np.nan)
+    for r in rows:
+        grid[masses.index(r["mass_ratio"]), scales.index(r["scale_ratio"])] = 100 * r["success"]
+    fig, ax = plt.subplots(figsize=(4.2, 3.4))
+    image = ax.imshow(grid, origin="lower", vmin=0, vmax=100, cmap="viridis", aspect="auto")
+    for (i, j), value in np.ndenumerate(grid):
+        ax.text(j, i, f"{value:.0f}", ha="center", va="center", color="w", fontsize=8)
+    ax.set_xticks(range(len(scales)), [f"{s:g}" for s in scales])
+    ax.set_yticks(range(len(masses)), [f"{m:g}" for m in masses])
+    ax.set_xlabel("scale s/s0")
+    ax.set_ylabel("mass m/m0")
+    ax.set_title(f"{method}: success %")
+    fig.colorbar(image, ax=ax)
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return path
+
+
+# ------------------------------------------------------------------- videos
+def record_videos(out: Path, methods: list[str], obj: str, episodes: int = 2) -> list[dict]:
+    """One MP4 + GIF per episode for each method's seed-0 policy (successes and failures)."""
+    import gymnasium as gym
+
+    from graff.evaluation.experiment import METHODS, run_name
+    from graff.evaluation.protocol import evenly_spread_yaws, policy_factory
+    from graff.sim.video import record_episode
+
+    videos = []
+    for method in methods:
+        source = "expert" if METHODS[method] is None else str(out / "runs" / run_name(method, 0))
+        if source != "expert" and not Path(source, "model.zip").is_file():
+            continue
+        make_policy, options = policy_factory(source)
+        options = {k: v for k, v in options.items() if k != "object"}
+        env = gym.make("graff/Grasp-v0", object=obj, render_mode="rgb_array", **options)
+        policy = make_policy(env)
+        for k, yaw in enumerate(evenly_spread_yaws(episodes, 20.0, 160.0)):
+            stem = out / "report" / "videos" / f"{method}-{obj}-{k}"
+            summary = record_episode(env, policy, stem.with_suffix(".mp4"), seed=k, yaw=yaw)
+            record_episode(env, policy, stem.with_suffix(".gif"), seed=k, yaw=yaw, every=4)
+            outcome = "success" if summary["held_last_50"] else "failure"
+            videos.append(
+                {
+                    "method": method,
+                    "object": obj,
+                    "yaw": float(yaw),
+                    "outcome": outcome,
+                    "mp4": f"videos/{stem.name}.mp4",
+                    "gif": f"videos/{stem.name}.gif",
+                }
+            )
+        env.close()
+    return videos
+
+
+# ------------------------------------------------------------------- report
+def write_report(out: str | Path, videos: bool = True) -> Path:
+    """Write ``report/report.md`` with every figure for the grid in ``out``."""
+    out = Path(out)
+    grid = read_json(out / "grid.json", "grid description")
+    rows = read_results(out)
+    table = aggregate(rows)
+    folder = out / "report"
+    methods = list(grid["methods"])
+    lines = [
+        f"# graff experiment report: {grid['name']}",
+        "",
+        f"Methods {', '.join(methods)}; seeds {grid['seeds']}; conditions "
+        f"{', '.join(grid['conditions'])}; training objects {', '.join(grid['objects'])}.",
+        "",
+        "## Results (mean ± std over seeds)",
+        "",
+        "| method | condition | split | success % | stability % | functionality % | "
+        "final aff. dist. (m) | seeds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (method, condition, split), stats in sorted(table.items()):
+        cells = [f"{100 * stats[m][0]:.1f} ± {100 * stats[m][1]:.1f}" for m in METRICS]
+        dist = stats["final_affordance_distance"]
+        lines.append(
+            f"| {method} | {condition} | {split} | {' | '.join(cells)} | "
+            f"{dist[0]:.3f} ± {dist[1]:.3f} | {dist[2]} |"
+        )
+    lines += ["", "## Success, stability, functionality per method", ""]
+    for condition in grid["conditions"]:
+        figure = plot_bars(table, condition, folder / f"bars_{condition}.png")
+        lines.append(f"![bars {condition}]({figure.name})")
+    curves = training_curves(out, methods)
+    if curves:
+        figure, to_level = plot_curves(curves, folder / "training_curves.png")
+        lines += [
+            "",
+            "## Training curves",
+            "",
+            f"![training curves]({figure.name})",
+            "",
+            f"Samples to {100 * SUCCESS_LEVEL:.0f} % training success:",
+            "",
+        ]
+        for method, steps in to_level.items():
+            lines.append(f"- {method}: {'not reached' if steps is None else f'{steps:,.0f}'}")
+        lines += ["", _efficiency_sentence(to_level)]
+    robustness = (
+        sorted((out / "robustness").glob("*.json")) if (out / "robustness").is_dir() else []
+    )
+    if robustness:
+        lines += ["", "## Robustness to mass and scale", ""]
+        for path in robustness:
+            data = read_json(path, "robustness result")
+            figure = plot_robustness(
+                data["grid"], data["method"], folder / f"robustness_{path.stem}.png"
+            )
+            lines.append(f"![robustness {data['method']}]({figure.name})")
+    if videos:
+        first_object = next(iter(grid["eval_objects"].values()))[0]
+        clips = record_videos(out, methods, first_object)
+        lines += ["", "## Episodes", ""]
+        for clip in clips:
+            lines.append(
+                f"- {clip['method']} on {clip['object']} at yaw {clip['yaw']:.0f}°: "
+                f"**{clip['outcome']}** ([MP4]({clip['mp4']}))  \n"
+                f"  ![{clip['method']}]({clip['gif']})"
+            )
+    text = "\n".join(lines) + "\n"
+    return atomic_write(folder / "report.md", lambda tmp: tmp.write_text(text))
+
+
+def _efficiency_sentence(to_level: dict[str, float | None]) -> str:
+    graff_steps = to_level.get("graff")
+    others = {m: s for m, s in to_level.items() if m != "graff"}
+    if graff_steps is None:
+        return (
+            "GRAFF did not reach 30 % training success in this budget, so the paper's "
+            "sample-efficiency ratio (about 3x) cannot be measured here."
+        )
+    parts = []
+    for method, steps in others.items():
+        parts.append(
+            f"{method}: not reached"
+            if steps is None
+            else f"{method} needs {steps / graff_steps:.1f}x GRAFF's samples"
+        )
+    return "Relative to GRAFF: " + "; ".join(parts) + "."
