@@ -131,11 +131,14 @@ def plot_curves(curves: dict, path: Path) -> tuple[Path, dict[str, float | None]
             )
         hits = [samples_to_level(r, SUCCESS_LEVEL) for r in runs]
         to_level[method] = float(np.mean(hits)) if all(h is not None for h in hits) else None
+    if not curves:
+        ax.text(0.5, 0.5, "no finished training episode yet", ha="center", transform=ax.transAxes)
     ax.axhline(100 * SUCCESS_LEVEL, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("environment steps (samples)")
     ax.set_ylabel(f"training success % (rolling {CURVE_WINDOW} episodes)")
     ax.set_ylim(0, 100)
-    ax.legend(fontsize=8)
+    if curves:
+        ax.legend(fontsize=8)
     return _save(fig, path), to_level
 
 
@@ -235,9 +238,11 @@ def write_report(out: str | Path, videos: bool = True) -> Path:
     for condition in grid["conditions"]:
         figure = plot_bars(table, condition, folder / f"bars_{condition}.png")
         lines.append(f"![bars {condition}]({figure.name})")
-    curves = training_curves(out, methods)
-    if curves:
-        figure, to_level = plot_curves(curves, folder / "training_curves.png")
+    trained = [m for m in methods if (out / "runs" / f"{m}-s{grid['seeds'][0]}").is_dir()]
+    if trained:
+        figure, to_level = plot_curves(
+            training_curves(out, trained), folder / "training_curves.png"
+        )
         lines += [
             "",
             "## Training curves",
