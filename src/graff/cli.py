@@ -16,6 +16,7 @@ STAGE_CLIS = (
     "graff.objects.cli",
     "graff.policy.cli",
     "graff.evaluation.cli",
+    "graff.quickstart",
 )
 """Modules that each define ``register(subparsers)``."""
 

@@ -170,7 +170,9 @@ def _save(fig, path: Path) -> Path:
 
 
 # ------------------------------------------------------------------- videos
-def record_videos(out: Path, methods: list[str], obj: str, episodes: int = 2) -> list[dict]:
+def record_videos(
+    out: Path, methods: list[str], obj: str, folder: Path, episodes: int = 2
+) -> list[dict]:
     """One MP4 + GIF per episode for each method's seed-0 policy (successes and failures)."""
     import gymnasium as gym
 
@@ -188,7 +190,7 @@ def record_videos(out: Path, methods: list[str], obj: str, episodes: int = 2) ->
         env = gym.make("graff/Grasp-v0", object=obj, render_mode="rgb_array", **options)
         policy = make_policy(env)
         for k, yaw in enumerate(evenly_spread_yaws(episodes, 20.0, 160.0)):
-            stem = out / "report" / "videos" / f"{method}-{obj}-{k}"
+            stem = folder / "videos" / f"{method}-{obj}-{k}"
             summary = record_episode(env, policy, stem.with_suffix(".mp4"), seed=k, yaw=yaw)
             record_episode(env, policy, stem.with_suffix(".gif"), seed=k, yaw=yaw, every=4)
             outcome = "success" if summary["held_last_50"] else "failure"
@@ -207,13 +209,23 @@ def record_videos(out: Path, methods: list[str], obj: str, episodes: int = 2) ->
 
 
 # ------------------------------------------------------------------- report
-def write_report(out: str | Path, videos: bool = True) -> Path:
-    """Write ``report/report.md`` with every figure for the grid in ``out``."""
+def write_report(
+    out: str | Path,
+    videos: bool = True,
+    extra_sections: list[str] | None = None,
+    folder: str | Path | None = None,
+) -> Path:
+    """Write ``report.md`` with every figure for the grid in ``out``.
+
+    Args:
+        folder: where the report and its figures go (default ``out/report``).
+        extra_sections: Markdown lines inserted before the grid's results.
+    """
     out = Path(out)
     grid = read_json(out / "grid.json", "grid description")
     rows = read_results(out)
     table = aggregate(rows)
-    folder = out / "report"
+    folder = Path(folder) if folder is not None else out / "report"
     methods = list(grid["methods"])
     lines = [
         f"# graff experiment report: {grid['name']}",
@@ -268,7 +280,7 @@ def write_report(out: str | Path, videos: bool = True) -> Path:
             lines.append(f"![robustness {data['method']}]({figure.name})")
     if videos:
         first_object = next(iter(grid["eval_objects"].values()))[0]
-        clips = record_videos(out, methods, first_object)
+        clips = record_videos(out, methods, first_object, folder)
         lines += ["", "## Episodes", ""]
         for clip in clips:
             lines.append(

@@ -1,0 +1,312 @@
+"""``graff quickstart``: the whole GRAFF pipeline on the built-in objects, in one command.
+
+Stages (each resumable: a finished stage leaves ``stages/<name>.json`` and is skipped):
+
+1. ``affordance-data``   render (image, affordance mask) pairs of the seen categories
+2. ``affordance-train``  train the FPN affordance model (Dice loss)
+3. ``affordance-eval``   IoU on the test split of seen and novel categories, a figure
+4. ``policies``          train GRAFF and the No-Prior and CoM baselines with PPO
+5. ``evaluate``          success, stability and functionality on seen and novel objects
+6. ``report``            figures, tables and episode videos in ``report/report.md``
+
+The default preset (``cpu``) finishes in about a quarter of an hour on a 2-core CPU;
+``--preset paper`` runs the paper's configuration through the same code path (hours to
+days, meant for a GPU machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from graff.io import read_json, write_json
+
+SEEN = ("mug", "hammer", "pan", "knife")
+NOVEL = ("saucepan", "axe")
+
+
+@dataclass(frozen=True)
+class QuickstartConfig:
+    """Sizes of every stage (see :data:`PRESETS`)."""
+
+    affordance_objects: tuple[str, ...] = ("seen",)
+    """Stage I categories (``seen`` expands to the 16 seen built-in categories)."""
+    affordance_eval_objects: tuple[str, ...] = ("seen", "novel")
+    affordance_per_object: int = 60
+    affordance_preset: str = "cpu"
+    affordance_epochs: int | None = 4
+    methods: tuple[str, ...] = ("graff", "com", "none")
+    policy_objects: tuple[str, ...] = SEEN
+    novel_objects: tuple[str, ...] = NOVEL
+    policy_preset: str = "cpu"
+    policy_steps: int = 40_000
+    policy_obs: tuple[str, ...] = ("proprio", "distances")
+    eval_episodes: int = 4
+    seed: int = 0
+    workers: int = 2
+
+
+PRESETS: dict[str, QuickstartConfig] = {
+    "cpu": QuickstartConfig(),
+    "paper": QuickstartConfig(
+        affordance_per_object=940,  # ~15k pairs over 16 objects
+        affordance_preset="paper",
+        affordance_epochs=None,
+        policy_preset="paper",
+        policy_steps=150_000_000,
+        policy_obs=("image", "proprio", "distances"),
+        eval_episodes=100,
+        workers=16,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of the pipeline."""
+
+    name: str
+    description: str
+    run: Callable[[QuickstartConfig, Path], dict[str, Any]]
+    settings: Callable[[QuickstartConfig], dict[str, Any]] = field(default=lambda c: {})
+    estimate_s: Callable[[QuickstartConfig], float] = field(default=lambda c: 0.0)
+
+
+# ----------------------------------------------------------------- Stage I
+def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.affordance.dataset import expand_objects, render_dataset
+
+    names = expand_objects(list(config.affordance_objects)) + expand_objects(["novel"])
+    manifest = render_dataset(
+        names,
+        out / "affordance" / "data",
+        n_per_object=config.affordance_per_object,
+        seed=config.seed,
+        workers=config.workers,
+        progress=True,
+    )
+    return {"data": str(out / "affordance" / "data"), "samples": len(manifest["samples"])}
+
+
+def _affordance_train(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.affordance.train import preset, train
+
+    overrides = {"seed": config.seed}
+    if config.affordance_epochs is not None:
+        overrides["epochs"] = config.affordance_epochs
+    checkpoint = train(
+        preset(config.affordance_preset, **overrides),
+        out / "affordance" / "data",
+        out / "affordance" / "model",
+    )
+    return {"checkpoint": str(checkpoint)}
+
+
+def _affordance_eval(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.affordance.evaluate import evaluate
+
+    checkpoint = read_json(out / "stages" / "affordance-train.json")["outputs"]["checkpoint"]
+    result = evaluate(
+        checkpoint,
+        out / "affordance" / "data",
+        split="test",
+        figure=out / "report" / "affordance_predictions.png",
+    )
+    write_json(out / "affordance" / "iou.json", result)
+    return {
+        "mean_iou": result["mean_iou"],
+        "per_object": result["per_object"],
+        "figure": str(out / "report" / "affordance_predictions.png"),
+    }
+
+
+# ---------------------------------------------------------------- Stage II
+def _grid(config: QuickstartConfig):
+    from graff.evaluation.experiment import GridSpec
+
+    return GridSpec.from_dict(
+        {
+            "name": "quickstart",
+            "methods": list(config.methods),
+            "seeds": [config.seed],
+            "conditions": ["clean"],
+            "objects": list(config.policy_objects),
+            "eval_objects": {
+                "seen": list(config.policy_objects),
+                "novel": list(config.novel_objects),
+            },
+            "train": {
+                "preset": config.policy_preset,
+                "steps": config.policy_steps,
+                "obs": list(config.policy_obs),
+            },
+            "eval": {"episodes": config.eval_episodes},
+        }
+    )
+
+
+def _policies(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.evaluation.experiment import train_cell
+
+    spec = _grid(config)
+    write_json(out / "stage2" / "grid.json", asdict(spec))
+    runs = [train_cell(asdict(spec), m, config.seed, str(out / "stage2")) for m in config.methods]
+    return {"runs": runs}
+
+
+def _evaluate(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.evaluation.experiment import collect, eval_cell
+
+    spec = _grid(config)
+    for method in config.methods:
+        for objects in spec.eval_objects.values():
+            for obj in objects:
+                eval_cell(asdict(spec), method, config.seed, "clean", obj, str(out / "stage2"))
+    return {"results": str(collect(spec, out / "stage2"))}
+
+
+def _report(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.evaluation.report import write_report
+
+    iou = read_json(out / "stages" / "affordance-eval.json")["outputs"]
+    stage1 = [
+        "## Stage I: affordance anticipation",
+        "",
+        f"Mean test IoU (threshold 0.5): **{iou['mean_iou']:.3f}** (paper: 0.804 on ContactDB)",
+        "",
+        "| object | IoU |",
+        "|---|---|",
+        *[f"| {name} | {value:.3f} |" for name, value in iou["per_object"].items()],
+        "",
+        "![predictions beside ground truth](affordance_predictions.png)",
+        "",
+    ]
+    report = write_report(out / "stage2", extra_sections=stage1, folder=out / "report")
+    return {"report": str(report)}
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage(
+        "affordance-data",
+        "render (image, affordance mask) pairs",
+        _affordance_data,
+        lambda c: {"objects": c.affordance_objects, "per_object": c.affordance_per_object},
+        lambda c: 0.05 * 21 * c.affordance_per_object,
+    ),
+    Stage(
+        "affordance-train",
+        "train the FPN affordance model (Dice loss)",
+        _affordance_train,
+        lambda c: {"preset": c.affordance_preset, "epochs": c.affordance_epochs},
+        lambda c: 25.0 * (c.affordance_epochs or 20) * c.affordance_per_object / 60,
+    ),
+    Stage(
+        "affordance-eval",
+        "test IoU on seen and novel categories",
+        _affordance_eval,
+        lambda c: {"split": "test"},
+        lambda c: 20.0,
+    ),
+    Stage(
+        "policies",
+        "train GRAFF, CoM and No-Prior policies with PPO",
+        _policies,
+        lambda c: {
+            "methods": c.methods,
+            "objects": c.policy_objects,
+            "steps": c.policy_steps,
+            "preset": c.policy_preset,
+            "obs": c.policy_obs,
+        },
+        lambda c: len(c.methods) * c.policy_steps / 250,
+    ),
+    Stage(
+        "evaluate",
+        "success, stability, functionality on seen and novel objects",
+        _evaluate,
+        lambda c: {"episodes": c.eval_episodes, "novel": c.novel_objects},
+        lambda c: (
+            len(c.methods) * (len(c.policy_objects) + len(c.novel_objects)) * c.eval_episodes * 1.5
+        ),
+    ),
+    Stage(
+        "report",
+        "figures, tables and episode videos",
+        _report,
+        lambda c: {},
+        lambda c: 15.0 * len(c.methods),
+    ),
+)
+
+
+# --------------------------------------------------------------------- run
+def run(config: QuickstartConfig, out: Path, dry_run: bool = False) -> list[dict[str, Any]]:
+    """Run (or list, with ``dry_run``) every stage not yet finished."""
+    rows = []
+    total = len(STAGES)
+    for index, stage in enumerate(STAGES, start=1):
+        marker = out / "stages" / f"{stage.name}.json"
+        done = marker.is_file()
+        estimate = stage.estimate_s(config)
+        row = {
+            "stage": stage.name,
+            "description": stage.description,
+            "done": done,
+            "estimate_s": round(estimate),
+            "settings": stage.settings(config),
+        }
+        rows.append(row)
+        status = "done, skipped" if done else f"about {_minutes(estimate)}"
+        print(f"[{index}/{total}] {stage.name}: {stage.description} ({status})", flush=True)
+        if dry_run or done:
+            continue
+        start = time.perf_counter()
+        outputs = stage.run(config, out)
+        elapsed = time.perf_counter() - start
+        write_json(
+            marker,
+            {
+                "stage": stage.name,
+                "seconds": elapsed,
+                "outputs": outputs,
+                "settings": stage.settings(config),
+            },
+        )
+        print(f"      finished in {_minutes(elapsed)}", flush=True)
+    return rows
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "quickstart",
+        help="the whole pipeline on the built-in objects: Stage I, PPO policies, report",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
+    parser.add_argument("--out", type=Path, default=Path("runs/quickstart"))
+    parser.add_argument("--dry-run", action="store_true", help="list the stages and settings")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    config = replace(PRESETS[args.preset], seed=args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if not args.dry_run:
+        write_json(args.out / "quickstart.json", {"preset": args.preset, "config": asdict(config)})
+    rows = run(config, args.out, dry_run=args.dry_run)
+    if args.dry_run:
+        for row in rows:
+            print(f"    {row['stage']}: {row['settings']}")
+    else:
+        print(f"report: {args.out / 'report' / 'report.md'}")
+    return 0
