@@ -14,8 +14,12 @@ import sys
 STAGE_CLIS = (
     "graff.sim.cli",
     "graff.objects.cli",
+    "graff.affordance.cli",
     "graff.policy.cli",
     "graff.evaluation.cli",
+    "graff.baselines.cli",
+    "graff.baselines.demos_cli",
+    "graff.baselines.dapg_cli",
     "graff.quickstart",
 )
 """Modules that each define ``register(subparsers)``."""

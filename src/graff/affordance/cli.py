@@ -1,0 +1,212 @@
+"""``graff affordance``: Stage I data, training, evaluation and prediction."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+_OBJECTS_HELP = (
+    "objects: built-in names (mug; mug-3 for one seed), contactdb:NAME, asset folders or mesh "
+    "files, or the groups 'seen', 'novel' (built-in categories) and 'contactdb' (all found)"
+)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``affordance`` command group to the ``graff`` parser."""
+    parser = subparsers.add_parser(
+        "affordance",
+        help="Stage I: affordance masks from images (render, train, eval, predict)",
+        description="Stage I of GRAFF: predict the visible affordance region of an object.",
+    )
+    actions = parser.add_subparsers(dest="affordance_command", metavar="ACTION", required=True)
+
+    render = actions.add_parser(
+        "render",
+        help="render an (image, mask) dataset",
+        description="Render object-centred egocentric crops with their visible-affordance "
+        "masks, depth and cameras into DIR (resumable: rerun the same command to continue).",
+    )
+    render.add_argument("--objects", nargs="+", required=True, help=_OBJECTS_HELP)
+    render.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder")
+    render.add_argument(
+        "--per-object",
+        type=int,
+        default=200,
+        metavar="K",
+        help="samples per named object, spread over its instances (200)",
+    )
+    render.add_argument(
+        "--instances",
+        type=int,
+        default=10,
+        help="instances (seeds 0..I-1) of each built-in category (10)",
+    )
+    render.add_argument("--seed", type=int, default=0, help="seed of the random views (0)")
+    render.add_argument("--workers", type=int, default=1, help="render processes (1)")
+    render.add_argument("--image-size", type=int, default=128, help="crop side in pixels (128)")
+    render.add_argument(
+        "--split",
+        choices=("instance", "sample", "test"),
+        default="instance",
+        help="train/val/test 80:10:10 by instance (default) or by sample, "
+        "or everything in test (evaluation sets)",
+    )
+    _add_contactdb_option(render)
+    render.set_defaults(func=_render)
+
+    train = actions.add_parser(
+        "train",
+        help="train the FPN on a dataset",
+        description="Train the affordance FPN on DIR's train split, keeping the checkpoint "
+        "with the best validation IoU (RUN/best.pt); --resume continues an interrupted run.",
+    )
+    train.add_argument("--data", type=Path, required=True, metavar="DIR", help="dataset folder")
+    train.add_argument("--out", type=Path, required=True, metavar="RUN", help="run folder")
+    train.add_argument(
+        "--preset",
+        choices=("cpu", "paper"),
+        default="cpu",
+        help="cpu: ResNet-18 from scratch, 128 px; paper: ResNet-50, 256 px",
+    )
+    train.add_argument("--epochs", type=int, help="override the preset's epochs")
+    train.add_argument("--seed", type=int, help="override the preset's seed")
+    train.add_argument("--threads", type=int, help="torch CPU threads")
+    train.add_argument(
+        "--imagenet",
+        action="store_true",
+        help="start from ImageNet encoder weights (downloaded by smp)",
+    )
+    train.add_argument("--resume", action="store_true", help="continue from RUN/last.pt")
+    train.set_defaults(func=_train)
+
+    evaluate = actions.add_parser(
+        "eval",
+        help="IoU of a checkpoint on a dataset split",
+        description="Score a checkpoint: IoU per object and mean, and a figure of "
+        "predictions beside the ground truth.",
+    )
+    evaluate.add_argument("checkpoint", type=Path, metavar="CKPT")
+    evaluate.add_argument("--data", type=Path, required=True, metavar="DIR", help="dataset folder")
+    evaluate.add_argument("--split", default="test", help="train, val, test or all (test)")
+    evaluate.add_argument("--json", action="store_true", help="print the scores as JSON")
+    evaluate.add_argument(
+        "--figure",
+        type=Path,
+        metavar="FILE.png",
+        help="figure to write (default: beside CKPT, eval_<DIR>_<split>.png)",
+    )
+    evaluate.set_defaults(func=_eval)
+
+    predict = actions.add_parser(
+        "predict",
+        help="predict masks for image files",
+        description="Write one mask PNG (0/255, the image's size) per input image. Inputs "
+        "should be object-centred crops like the training images.",
+    )
+    predict.add_argument("checkpoint", type=Path, metavar="CKPT")
+    predict.add_argument("images", type=Path, nargs="+", metavar="IMAGE")
+    predict.add_argument("--out", type=Path, required=True, metavar="DIR", help="mask folder")
+    predict.set_defaults(func=_predict)
+
+    reproduce = actions.add_parser(
+        "reproduce",
+        help="render, train and evaluate: seen, novel and ContactDB IoU as JSON",
+        description="The whole Stage I experiment: render the built-in seen training set "
+        "and the novel and ContactDB evaluation sets, train, evaluate, write RESULTS "
+        "(resumable: rerun the same command to continue).",
+    )
+    reproduce.add_argument("--preset", choices=("cpu", "paper"), default="cpu")
+    reproduce.add_argument("--out", type=Path, default=Path("runs/affordance_cpu"), metavar="DIR")
+    reproduce.add_argument("--results", type=Path, default=Path("results/affordance_cpu.json"))
+    reproduce.add_argument("--workers", type=int, default=2, help="render processes (2)")
+    _add_contactdb_option(reproduce)
+    reproduce.set_defaults(func=_reproduce)
+
+
+def _add_contactdb_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--contactdb-root",
+        type=Path,
+        metavar="DIR",
+        help="ContactDB folder (default: $GRAFF_CONTACTDB or ../shared/contactdb)",
+    )
+
+
+def _render(args: argparse.Namespace) -> int:
+    from graff.affordance.dataset import expand_objects, render_dataset
+
+    manifest = render_dataset(
+        expand_objects(args.objects, args.contactdb_root),
+        args.out,
+        n_per_object=args.per_object,
+        seed=args.seed,
+        image_size=args.image_size,
+        workers=args.workers,
+        instances=args.instances,
+        split=args.split,
+        contactdb_root=args.contactdb_root,
+    )
+    print(json.dumps({"out": str(args.out), "counts": manifest["counts"]}))
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from graff.affordance.train import preset, train
+
+    config = preset(args.preset, epochs=args.epochs, seed=args.seed, threads=args.threads)
+    if args.imagenet:
+        config = replace(config, model=replace(config.model, encoder_weights="imagenet"))
+    summary = train(args.data, args.out, config, resume=args.resume)
+    print(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from graff.affordance.evaluate import evaluate, pick_examples, save_figure
+
+    scores, data, preds = evaluate(args.checkpoint, args.data, args.split)
+    figure = args.figure or args.checkpoint.parent / f"eval_{args.data.name}_{args.split}.png"
+    save_figure(figure, [(data, preds, pick_examples(data, preds))])
+    if args.json:
+        print(json.dumps({"mean_iou": scores["mean_iou"], "per_object": scores["per_object"]}))
+    else:
+        for name, value in scores["per_object"].items():
+            print(f"{name:28s} {value:.3f}")
+        print(f"{'mean':28s} {scores['mean_iou']:.3f}   ({scores['images']} images)")
+        print(f"figure: {figure}")
+    return 0
+
+
+def _predict(args: argparse.Namespace) -> int:
+    import numpy as np
+    from PIL import Image
+
+    from graff.affordance.files import read_image, write_png
+    from graff.affordance.model import Predictor
+
+    predictor = Predictor(args.checkpoint)
+    size = predictor.config.image_size
+    args.out.mkdir(parents=True, exist_ok=True)
+    for path in args.images:
+        image = Image.fromarray(read_image(path, mode="RGB"))
+        crop = np.asarray(image.resize((size, size), Image.Resampling.BILINEAR))
+        mask = Image.fromarray(predictor.predict(crop[None])[0].astype(np.uint8) * 255)
+        target = args.out / f"{path.stem}.png"
+        write_png(target, np.asarray(mask.resize(image.size, Image.Resampling.NEAREST)))
+        print(target)
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from graff.affordance.experiment import Experiment, reproduce
+
+    results = reproduce(
+        Experiment(preset=args.preset, workers=args.workers, contactdb_root=args.contactdb_root),
+        args.out,
+        args.results,
+    )
+    print(json.dumps({k: results[k] for k in ("seen", "novel", "contactdb") if k in results}))
+    return 0

@@ -1,0 +1,99 @@
+"""The whole Stage I experiment, one resumable command (``graff affordance reproduce``).
+
+1. render the training set: every built-in *seen* category, ``instances`` instances each,
+   split 80:10:10 by instance (test instances are shapes never trained on);
+2. render evaluation sets: the built-in *novel* categories and, when found, the ContactDB
+   objects (real scans with real human contact maps), all in test;
+3. train the preset on the training set;
+4. score the best checkpoint on the seen test split, the novel set and ContactDB; write the
+   results JSON (IoU, training time, sizes) and a figure of predictions vs. truth.
+
+Every step resumes: rendering skips finished samples, training continues from ``last.pt``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from graff import __version__
+from graff.affordance.dataset import expand_objects, render_dataset
+from graff.affordance.evaluate import evaluate, pick_examples, save_figure
+from graff.affordance.files import write_json
+from graff.affordance.train import preset, train
+from graff.objects.contactdb import contactdb_names
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Sizes of the experiment.
+
+    Attributes:
+        preset: training preset (``cpu`` or ``paper``).
+        per_object: training-set samples per seen category (spread over its instances).
+        instances: instances (seeds) of each built-in category.
+        eval_per_object: samples per object of the novel and ContactDB sets.
+        workers: render processes.
+        seed: seed of the rendered views.
+        contactdb_root: ContactDB folder (default: found as :mod:`graff.objects.contactdb`
+            finds it); without one the ContactDB set is skipped.
+    """
+
+    preset: str = "cpu"
+    per_object: int = 250
+    instances: int = 10
+    eval_per_object: int = 50
+    workers: int = 2
+    seed: int = 0
+    contactdb_root: str | Path | None = None
+
+
+def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | Path) -> dict:
+    """Run (or resume) the experiment in ``out_dir``; write and return the results."""
+    out = Path(out_dir)
+    config = preset(experiment.preset)
+    size = config.model.image_size
+    render = {"seed": experiment.seed, "image_size": size, "workers": experiment.workers}
+    sets = {
+        "seen": render_dataset(
+            expand_objects(["seen"]), out / "data" / "seen",
+            n_per_object=experiment.per_object, instances=experiment.instances, **render,
+        ),
+        "novel": render_dataset(
+            expand_objects(["novel"]), out / "data" / "novel", split="test",
+            n_per_object=experiment.eval_per_object, instances=experiment.instances, **render,
+        ),
+    }  # fmt: skip
+    if contactdb_names(experiment.contactdb_root):
+        sets["contactdb"] = render_dataset(
+            expand_objects(["contactdb"], experiment.contactdb_root), out / "data" / "contactdb",
+            split="test", n_per_object=experiment.eval_per_object,
+            contactdb_root=experiment.contactdb_root, **render,
+        )  # fmt: skip
+
+    summary = train(out / "data" / "seen", out / "run", config, resume=True)
+    checkpoint = out / "run" / "best.pt"
+    results: dict = {
+        "graff_version": __version__,
+        "experiment": {
+            k: str(v) if isinstance(v, Path) else v for k, v in asdict(experiment).items()
+        },
+        "train_config": asdict(config),
+        "images": {name: manifest["counts"] for name, manifest in sets.items()},
+        "render_time_s": {name: manifest["render_time_s"] for name, manifest in sets.items()},
+        "train_time_s": summary["train_time_s"],
+        "best_val_iou": summary["best_val_iou"],
+        "checkpoint": str(checkpoint),
+        "metric": "per-image IoU at threshold 0.5, mean over each object's images "
+        "(images empty in truth and prediction left out), then mean over objects",
+    }
+    panels = []
+    for name in sets:
+        scores, data, preds = evaluate(checkpoint, out / "data" / name, "test")
+        results[name] = scores
+        panels.append((data, preds, pick_examples(data, preds)))
+    results["figure"] = str(save_figure(out / "predictions.png", panels, columns=4))
+    results_path = Path(results_path)
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(results_path, results)
+    return results

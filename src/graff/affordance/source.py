@@ -1,0 +1,149 @@
+"""From a predicted mask to the policy's affordance points (Stage I -> Stage II).
+
+At reset, :class:`PredictedSource` renders the egocentric camera, crops it around the object
+as the training data was cropped (:mod:`graff.affordance.view`), predicts the affordance
+mask and back-projects its pixels with the crop's depth and camera into 3D.
+
+Which back-projected points are kept (:func:`mask_to_object_points`): a point must lie
+above the table (``z > TABLE_TOP_Z + 2 mm``) and within the object's reach of its origin
+(``|p - object_position| <= radius``, the largest distance of the object's surface from its
+origin, plus 5 mm). Mask pixels that spill onto the table or onto the hand are thereby
+dropped. The survivors are farthest-point sampled to N and expressed in the object frame.
+
+Fallbacks, logged and counted in :attr:`PredictedSource.fallbacks`, never an exception:
+
+* ``"empty_mask"``: no mask pixel survives; the object's visible surface (every crop pixel
+  passing the same rule) is sampled instead;
+* ``"object_hidden"``: not even that (the object is fully occluded); all N points are the
+  centre of the object's bounding box.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from graff.affordance.model import Predictor, load_checkpoint
+from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, render_object_view
+from graff.sim import entities
+from graff.sim.affordance_points import farthest_point_sampling
+from graff.sim.camera import CameraPose, RGBDRenderer, backproject
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
+
+logger = logging.getLogger(__name__)
+
+TABLE_CLEARANCE_M = 0.002
+"""Kept points lie this far above the table top."""
+RADIUS_SLACK_M = 0.005
+"""Added to the object's radius when keeping points near it."""
+DEFAULT_RENDER_SIZE = 480
+
+
+class NoObjectPoints(ValueError):
+    """No pixel of a mask back-projects onto the object."""
+
+
+def mask_to_object_points(
+    mask: np.ndarray,
+    depth: np.ndarray,
+    pose: CameraPose,
+    K: np.ndarray,
+    object_position: np.ndarray,
+    object_rotation: np.ndarray,
+    n: int,
+    radius: float,
+) -> np.ndarray:
+    """N object-frame points from a mask: back-project, keep those on the object, FPS.
+
+    ``depth`` is metric (0 where unknown) and ``K`` the intrinsics of the image the mask
+    belongs to; ``radius`` bounds the object's surface around ``object_position`` (see the
+    module docstring for the rule). Raises :class:`NoObjectPoints` when no point survives.
+    """
+    if mask.shape != depth.shape:
+        raise ValueError(f"mask is {mask.shape} but depth is {depth.shape}")
+    world = backproject(depth, mask & (depth > 0), pose, K)
+    above = world[:, 2] > entities.TABLE_TOP_Z + TABLE_CLEARANCE_M
+    near = np.linalg.norm(world - object_position, axis=1) <= radius + RADIUS_SLACK_M
+    kept = world[above & near]
+    if len(kept) == 0:
+        raise NoObjectPoints(f"none of the {int(mask.sum())} mask pixels lies on the object")
+    chosen = kept[farthest_point_sampling(kept, n)]
+    return (chosen - object_position) @ object_rotation
+
+
+class PredictedSource:
+    """Affordance points predicted from the first egocentric frame (``points_at_reset``).
+
+    Args:
+        checkpoint: a Stage I checkpoint (``best.pt`` of ``graff affordance train``).
+        num_points: N, points returned.
+        threshold: mask probability threshold.
+    """
+
+    def __init__(self, checkpoint: str | Path | None, num_points: int, threshold: float = 0.5):
+        if checkpoint is None:
+            raise ValueError("affordance_source='predicted' needs affordance_checkpoint")
+        self.predictor = Predictor(checkpoint, threshold)
+        render = load_checkpoint(checkpoint).get("render_config", {})
+        self.render_size = int(render.get("render_size", DEFAULT_RENDER_SIZE))
+        self.crop_margin = float(render.get("crop_margin", CROP_MARGIN))
+        self.num_points = num_points
+        self.fallbacks: Counter[str] = Counter()
+        self.last_view: ObjectView | None = None
+        self.last_mask: np.ndarray | None = None
+        self._renderers: dict[int, tuple[mujoco.MjModel, RGBDRenderer]] = {}
+
+    def points_at_reset(self, env: GraspEnv) -> np.ndarray:
+        """(N, 3) object-frame points of the predicted affordance region."""
+        position, rotation = env.object_pose()
+        scale = env.object_scale
+        view = render_object_view(
+            self._renderer(env.model),
+            env.data,
+            entities.EGO_CAMERA,
+            bounding_sphere(env.asset, scale, position, rotation),
+            self.predictor.config.image_size,
+            self.crop_margin,
+        )
+        mask = self.predictor.predict(view.rgb[None])[0]
+        self.last_view, self.last_mask = view, mask
+        vertices = np.asarray(env.asset.visual.vertices) * scale
+        radius = float(np.linalg.norm(vertices, axis=1).max())
+        args = (view.depth, view.pose, view.K, position, rotation, self.num_points, radius)
+        try:
+            return mask_to_object_points(mask, *args)
+        except NoObjectPoints as err:
+            self._fall_back("empty_mask", env, err)
+        try:
+            return mask_to_object_points(np.ones_like(mask), *args)
+        except NoObjectPoints as err:
+            self._fall_back("object_hidden", env, err)
+        centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        return np.repeat(centre[None], self.num_points, axis=0)
+
+    def close(self) -> None:
+        """Release the renderers."""
+        for _, renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    def _renderer(self, model: mujoco.MjModel) -> RGBDRenderer:
+        key = id(model)
+        if key not in self._renderers:
+            size = min(self.render_size, model.vis.global_.offwidth, model.vis.global_.offheight)
+            self._renderers[key] = (model, RGBDRenderer(model, size, size))
+        return self._renderers[key][1]
+
+    def _fall_back(self, reason: str, env: GraspEnv, err: Exception) -> None:
+        self.fallbacks[reason] += 1
+        logger.warning(
+            "predicted affordance for %s: %s (%s); fallback used %d time(s)",
+            env.asset.name, reason, err, self.fallbacks[reason],
+        )  # fmt: skip

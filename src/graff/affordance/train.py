@@ -1,0 +1,273 @@
+"""Train the Stage I affordance FPN (``graff affordance train``).
+
+One epoch is a pass over the training split in a seeded random order, with random
+horizontal flips; after each epoch the model is scored on the validation split (mean IoU at
+threshold 0.5, see :mod:`graff.affordance.evaluate`) and the best model so far is kept.
+
+A run folder holds::
+
+    config.json        the TrainConfig and the dataset it trained on
+    last.pt            model, optimiser, epoch, RNG states, history (resume point)
+    best.pt            the checkpoint with the best validation IoU
+    history.json       per-epoch loss, validation IoU and time
+    tb/                TensorBoard logs
+
+Checkpoints are written atomically after every epoch; ``resume=True`` continues from
+``last.pt`` with the same random streams, so an interrupted run ends where an uninterrupted
+one would.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from graff import __version__
+from graff.affordance.dataset import SplitData, load_manifest, load_split
+from graff.affordance.evaluate import score
+from graff.affordance.files import write_json
+from graff.affordance.model import (
+    ModelConfig,
+    build_model,
+    dice_loss,
+    load_checkpoint,
+    predict_probabilities,
+    save_checkpoint,
+    to_input,
+)
+
+logger = logging.getLogger(__name__)
+
+LOSSES = ("dice", "dice+bce")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on.
+
+    Attributes:
+        model: the FPN architecture.
+        loss: ``"dice"`` (the paper's) or ``"dice+bce"`` (Dice plus binary cross-entropy).
+        lr: Adam learning rate.
+        batch_size: images per step.
+        epochs: passes over the training split.
+        flip: random horizontal flips of the training images (and masks).
+        seed: seeds the initial weights, the data order and the flips.
+        threads: torch CPU threads.
+        threshold: probability above which a pixel counts as affordance (validation).
+    """
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: str = "dice"
+    lr: float = 1e-4
+    batch_size: int = 8
+    epochs: int = 20
+    flip: bool = True
+    seed: int = 0
+    threads: int = 2
+    threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        if isinstance(self.model, dict):
+            object.__setattr__(self, "model", ModelConfig(**self.model))
+        if self.loss not in LOSSES:
+            raise ValueError(f"unknown loss {self.loss!r}; allowed: {', '.join(LOSSES)}")
+        if self.batch_size < 1 or self.epochs < 1 or self.lr <= 0:
+            raise ValueError("batch_size and epochs must be >= 1 and lr > 0")
+
+
+PRESETS: dict[str, TrainConfig] = {
+    # GRAFF's Stage I: FPN-ResNet-50, Dice loss, Adam 1e-4, batch 8, 20 epochs. ImageNet
+    # weights need a download: enable them with encoder_weights="imagenet" (--imagenet).
+    "paper": TrainConfig(
+        model=ModelConfig(encoder="resnet50", image_size=256), lr=1e-4, batch_size=8, epochs=20
+    ),
+    # Trains from scratch on a CPU: ResNet-18 encoder, a slim FPN head, 128-pixel crops.
+    "cpu": TrainConfig(
+        model=ModelConfig(
+            encoder="resnet18", image_size=128, pyramid_channels=64, segmentation_channels=32
+        ),
+        loss="dice+bce",
+        lr=1e-3,
+        batch_size=16,
+        epochs=12,
+    ),
+}
+"""Named configurations (``--preset``)."""
+
+
+def preset(name: str, **overrides) -> TrainConfig:
+    """A preset with some fields replaced (``None`` values are ignored)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; allowed: {', '.join(PRESETS)}")
+    return replace(PRESETS[name], **{k: v for k, v in overrides.items() if v is not None})
+
+
+def train(
+    data_dir: str | Path,
+    out_dir: str | Path,
+    config: TrainConfig,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Train on ``data_dir``'s train split, validate on its val split; returns the summary."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    out = Path(out_dir)
+    last_path = out / "last.pt"
+    if last_path.exists() and not resume:
+        raise ValueError(f"{last_path}: a run exists here; pass --resume or choose another --out")
+    torch.set_num_threads(config.threads)
+    train_data, val_data = load_split(data_dir, "train"), load_split(data_dir, "val")
+    render_config = load_manifest(data_dir)["settings"]["render"]
+    size = config.model.image_size
+    if train_data.images.shape[1] != size:
+        raise ValueError(
+            f"{data_dir}: images are {train_data.images.shape[1]} px but the model takes "
+            f"{size} px (render with --image-size {size})"
+        )
+
+    torch.manual_seed(config.seed)
+    np.random.seed(config.seed)
+    model = build_model(config.model)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    generator = torch.Generator().manual_seed(config.seed)
+    state = {"epoch": 0, "best_iou": -1.0, "elapsed_s": 0.0, "history": []}
+    if resume and last_path.exists():
+        state = _restore(last_path, config, model, optimiser, generator)
+        logger.info("resuming %s at epoch %d", out, state["epoch"])
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "config.json", {
+        "train": asdict(config), "data": str(Path(data_dir).resolve()),
+        "train_images": len(train_data), "val_images": len(val_data),
+        "graff_version": __version__,
+    })  # fmt: skip
+
+    writer = SummaryWriter(str(out / "tb"))
+    step = state["epoch"] * -(-len(train_data) // config.batch_size)
+    for epoch in range(state["epoch"], config.epochs):
+        started = time.perf_counter()
+        model.train()
+        order = torch.randperm(len(train_data), generator=generator)
+        batches = order.split(config.batch_size)
+        losses = []
+        bar = tqdm(batches, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress)
+        for index in bar:
+            x, y = _batch(train_data, index, config.flip, generator)
+            logits = model(x)
+            loss = _loss(config.loss, logits, y)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(loss.item())
+            writer.add_scalar("train/loss", losses[-1], step)
+            step += 1
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        val = score(predict_probabilities(model, val_data.images) > config.threshold, val_data)
+        state["elapsed_s"] += time.perf_counter() - started
+        row = {
+            "epoch": epoch + 1,
+            "train_loss": float(np.mean(losses)),
+            "val_mean_iou": val["mean_iou"],
+            "val_pooled_iou": val["pooled_iou"],
+            "elapsed_s": round(state["elapsed_s"], 1),
+        }
+        state["history"].append(row)
+        writer.add_scalar("val/mean_iou", val["mean_iou"], epoch + 1)
+        writer.add_scalar("train/epoch_loss", row["train_loss"], epoch + 1)
+        logger.info("epoch %d: loss %.4f, val IoU %.4f", epoch + 1, row["train_loss"],
+                    val["mean_iou"])  # fmt: skip
+        state["epoch"] = epoch + 1
+        improved = val["mean_iou"] > state["best_iou"]
+        if improved:
+            state["best_iou"] = val["mean_iou"]
+        payload = _payload(config, model, optimiser, generator, state, val, render_config)
+        if improved:
+            save_checkpoint(out / "best.pt", payload)
+        save_checkpoint(last_path, payload)
+        write_json(out / "history.json", {"history": state["history"]})
+    writer.close()
+    summary = {
+        "best_val_iou": state["best_iou"],
+        "epochs": state["epoch"],
+        "train_time_s": round(state["elapsed_s"], 1),
+        "history": state["history"],
+    }
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def _batch(
+    data: SplitData, index: torch.Tensor, flip: bool, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
+    x = to_input(data.images[index.numpy()])
+    y = torch.from_numpy(data.masks[index.numpy()]).unsqueeze(1)
+    if flip:
+        flipped = torch.rand(len(index), generator=generator) < 0.5
+        x[flipped] = x[flipped].flip(-1)
+        y[flipped] = y[flipped].flip(-1)
+    return x, y
+
+
+def _loss(kind: str, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    loss = dice_loss(logits, target)
+    if kind == "dice+bce":
+        loss = loss + torch.nn.functional.binary_cross_entropy_with_logits(logits, target.float())
+    return loss
+
+
+def _payload(
+    config: TrainConfig,
+    model: torch.nn.Module,
+    optimiser: torch.optim.Optimizer,
+    generator: torch.Generator,
+    state: dict,
+    val: dict,
+    render_config: dict,
+) -> dict:
+    """Everything a checkpoint holds: weights, resume state, and how its data was made."""
+    return {
+        "render_config": render_config,
+        "model_config": asdict(config.model),
+        "train_config": asdict(config),
+        "model": model.state_dict(),
+        "optimiser": optimiser.state_dict(),
+        "generator": generator.get_state(),
+        "torch_rng": torch.get_rng_state(),
+        "numpy_rng": np.random.get_state(),
+        "epoch": state["epoch"],
+        "best_iou": state["best_iou"],
+        "elapsed_s": state["elapsed_s"],
+        "history": state["history"],
+        "val": {"mean_iou": val["mean_iou"], "per_object": val["per_object"]},
+        "graff_version": __version__,
+    }
+
+
+def _restore(
+    path: Path,
+    config: TrainConfig,
+    model: torch.nn.Module,
+    optimiser: torch.optim.Optimizer,
+    generator: torch.Generator,
+) -> dict:
+    """Load a resume point into the model, optimiser and RNGs; returns the run state."""
+    payload = load_checkpoint(path)
+    saved = TrainConfig(**payload["train_config"])
+    if replace(saved, epochs=config.epochs) != config:
+        raise ValueError(
+            f"{path}: the run was started with another configuration; only --epochs may "
+            "change on --resume"
+        )
+    model.load_state_dict(payload["model"])
+    optimiser.load_state_dict(payload["optimiser"])
+    generator.set_state(payload["generator"])
+    torch.set_rng_state(payload["torch_rng"])
+    np.random.set_state(payload["numpy_rng"])
+    return {k: payload[k] for k in ("epoch", "best_iou", "elapsed_s", "history")}

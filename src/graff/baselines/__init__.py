@@ -1,0 +1,1 @@
+"""Baselines: a scripted expert with privileged state (the simulation's physics check)."""

@@ -1,0 +1,322 @@
+"""DAPG (Rajeswaran et al., RSS 2018): behaviour cloning, then demo-augmented policy gradient.
+
+The same network (:data:`graff.policy.network.POLICY_KWARGS`), env and run layout as
+:mod:`graff.policy.train`, so ``TrainedPolicy(run)`` and ``graff evaluate RUN`` work as for
+any other method. One run is one policy, usually for one object.
+
+1. **Observation normaliser**: VecNormalize's statistics are fitted on the demonstrations'
+   observations and then frozen, so behaviour cloning, the demo term and the RL phase all
+   see the same inputs.
+2. **Behaviour cloning** (:func:`behaviour_cloning`): maximise the log-likelihood of the
+   demo actions under the policy's Gaussian (this fits the mean and the std).
+3. **Fine-tuning** (:class:`DAPG`): DAPG used natural policy gradient; here it is PPO whose
+   loss gets, per minibatch, the demo term ``w_k * NLL_demo`` with
+   ``NLL_demo = -mean log pi(a_demo | s_demo)`` over a minibatch of demo pairs and
+   ``w_k = lambda0 * lambda1**k * max|A|`` at PPO iteration (rollout) ``k``. As in DAPG the
+   weight scales with the advantages; ``A`` are the minibatch's advantages exactly as they
+   enter PPO's surrogate (normalised per minibatch), so the demo term keeps the same size
+   relative to the surrogate whatever the reward scale.
+
+A run with ``total_steps = 0`` is behaviour cloning alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBufferSamples
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.utils import explained_variance, set_random_seed
+from stable_baselines3.common.vec_env import VecNormalize
+from torch.nn import functional as F
+
+from graff.baselines.demos import load_demos
+from graff.io import atomic_write, write_json
+from graff.io import versions as package_versions
+from graff.policy.config import TrainConfig, env_options
+from graff.policy.network import POLICY_KWARGS
+from graff.policy.train import _learn, make_vec_env, normalize_observations
+
+DemoBatch = tuple[dict[str, np.ndarray], np.ndarray]
+"""Normalised observations (per stream, (B, ...)) and actions (B, A)."""
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    """Behaviour-cloning pretraining.
+
+    Attributes:
+        epochs: passes over the demonstration pairs (0: no pretraining).
+        batch_size: pairs per gradient step.
+        learning_rate: Adam's learning rate.
+    """
+
+    epochs: int = 50
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+
+
+@dataclass(frozen=True)
+class DAPGConfig:
+    """The demo term of DAPG's fine-tuning objective (paper: lambda0 = 0.1, lambda1 = 0.95).
+
+    Attributes:
+        lambda0: initial weight of the demo term.
+        lambda1: its decay per PPO iteration (rollout + update).
+        demo_batch_size: demo pairs per PPO minibatch (default: PPO's minibatch size).
+        scale_by_advantage: multiply the weight by the minibatch's max |advantage|.
+    """
+
+    lambda0: float = 0.1
+    lambda1: float = 0.95
+    demo_batch_size: int | None = None
+    scale_by_advantage: bool = True
+
+    def weight(self, iteration: int, advantage_scale: float = 1.0) -> float:
+        """``w_k = lambda0 * lambda1**k`` times ``advantage_scale`` (when scaling by it)."""
+        scale = advantage_scale if self.scale_by_advantage else 1.0
+        return self.lambda0 * self.lambda1**iteration * scale
+
+
+@dataclass
+class DemoData:
+    """Demonstration pairs as the policy sees them: normalised observations, actions."""
+
+    observations: dict[str, np.ndarray]
+    actions: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def batch(self, indices: np.ndarray) -> DemoBatch:
+        return {k: v[indices] for k, v in self.observations.items()}, self.actions[indices]
+
+
+def fit_normalizer(venv: VecNormalize, observations: dict[str, np.ndarray]) -> None:
+    """Set ``venv``'s observation statistics from the demos' observations and freeze them."""
+    if venv.norm_obs:
+        for key in venv.norm_obs_keys:
+            rms = RunningMeanStd(shape=observations[key].shape[1:])
+            rms.update(observations[key])
+            venv.obs_rms[key] = rms
+    venv.training = False
+
+
+def demo_log_prob(policy: ActorCriticPolicy, batch: DemoBatch) -> th.Tensor:
+    """log pi(a | s) per demo pair (summed over the action dimensions)."""
+    observations, actions = batch
+    obs = policy.obs_to_tensor(observations)[0]
+    return policy.get_distribution(obs).log_prob(th.as_tensor(actions, device=policy.device))
+
+
+def behaviour_cloning(
+    policy: ActorCriticPolicy, demos: DemoData, config: BCConfig, seed: int = 0
+) -> list[float]:
+    """Maximise the demo actions' log-likelihood; returns the mean demo NLL of each epoch."""
+    rng = np.random.default_rng(seed)
+    optimizer = th.optim.Adam(policy.parameters(), lr=config.learning_rate)
+    policy.set_training_mode(True)
+    history = []
+    for _ in range(config.epochs):
+        order = rng.permutation(len(demos))
+        losses = []
+        for start in range(0, len(order), config.batch_size):
+            loss = -demo_log_prob(policy, demos.batch(order[start : start + config.batch_size]))
+            loss = loss.mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+        history.append(float(np.mean(losses)))
+    return history
+
+
+class DAPG(PPO):
+    """PPO with DAPG's decaying demo term in every minibatch's loss (module docstring).
+
+    Args:
+        *args, **kwargs: as for :class:`~stable_baselines3.PPO` (no ``clip_range_vf`` and no
+            ``target_kl``).
+        demos: the demonstration pairs, normalised as the env's observations are.
+        dapg: weight schedule and demo minibatch size.
+    """
+
+    def __init__(self, *args: Any, demos: DemoData, dapg: DAPGConfig, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.clip_range_vf is not None or self.target_kl is not None:
+            raise ValueError("DAPG supports neither clip_range_vf nor target_kl")
+        self.demos = demos
+        self.dapg = dapg
+        self._demo_rng = np.random.default_rng(self.seed)
+
+    def _excluded_save_params(self) -> list[str]:
+        # model.zip stays a plain PPO policy file (TrainedPolicy loads it with PPO.load).
+        return [*super()._excluded_save_params(), "demos", "dapg", "_demo_rng"]
+
+    def sample_demos(self) -> DemoBatch:
+        size = self.dapg.demo_batch_size or self.batch_size
+        return self.demos.batch(self._demo_rng.integers(len(self.demos), size=size))
+
+    def minibatch_loss(
+        self,
+        rollout: RolloutBufferSamples,
+        clip_range: float,
+        iteration: int,
+        demos: DemoBatch | None,
+    ) -> tuple[th.Tensor, dict[str, float]]:
+        """PPO's loss on a rollout minibatch, plus ``w_k * NLL_demo`` when ``demos`` is given.
+
+        Returns the loss and its terms for logging (``demo_weight`` and ``demo_nll`` with
+        demos).
+        """
+        values, log_prob, entropy = self.policy.evaluate_actions(
+            rollout.observations, rollout.actions
+        )
+        advantages = rollout.advantages
+        if self.normalize_advantage and len(advantages) > 1:
+            advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        log_ratio = log_prob - rollout.old_log_prob
+        ratio = th.exp(log_ratio)
+        clipped = th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+        policy_loss = -th.min(advantages * ratio, advantages * clipped).mean()
+        value_loss = F.mse_loss(rollout.returns, values.flatten())
+        entropy_loss = -entropy.mean()
+        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        terms = {
+            "policy_gradient_loss": policy_loss.item(),
+            "value_loss": value_loss.item(),
+            "entropy_loss": entropy_loss.item(),
+            "approx_kl": th.mean(th.exp(log_ratio) - 1 - log_ratio).item(),
+            "clip_fraction": th.mean((th.abs(ratio - 1) > clip_range).float()).item(),
+        }
+        if demos is not None:
+            weight = self.dapg.weight(iteration, advantages.abs().max().item())
+            demo_nll = -demo_log_prob(self.policy, demos).mean()
+            loss = loss + weight * demo_nll
+            terms.update(demo_weight=weight, demo_nll=demo_nll.item())
+        return loss, terms
+
+    def train(self) -> None:
+        """One PPO update (``n_epochs`` passes over the rollout) with the demo term."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)
+        iteration = self._n_updates // self.n_epochs
+        logged: dict[str, list[float]] = defaultdict(list)
+        for _ in range(self.n_epochs):
+            for rollout in self.rollout_buffer.get(self.batch_size):
+                loss, terms = self.minibatch_loss(
+                    rollout, clip_range, iteration, self.sample_demos()
+                )
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+                for name, value in terms.items():
+                    logged[name].append(value)
+            self._n_updates += 1
+        for name, values in logged.items():
+            self.logger.record(f"train/{name}", float(np.mean(values)))
+        buffer = self.rollout_buffer
+        self.logger.record(
+            "train/explained_variance",
+            explained_variance(buffer.values.flatten(), buffer.returns.flatten()),
+        )
+        self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/clip_range", clip_range)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+def train_dapg(
+    demos: str | Path,
+    config: TrainConfig,
+    run: str | Path,
+    bc: BCConfig | None = None,
+    dapg: DAPGConfig | None = None,
+    progress: bool = True,
+) -> Path:
+    """Behaviour cloning on ``demos``, then DAPG for ``config.ppo.total_steps`` env steps.
+
+    Uses the demos of ``config.objects`` only; the file must fit the env that ``config``
+    describes (ValueError "mismatched demonstration file" otherwise). ``run`` gets the layout
+    of :func:`graff.policy.train.train` plus ``bc.csv`` (demo NLL per BC epoch). Returns the
+    path of the final ``model.zip``.
+    """
+    bc, dapg, run = bc or BCConfig(), dapg or DAPGConfig(), Path(run)
+    if (run / "config.json").exists():
+        raise FileExistsError(f"{run}: already holds a run")
+    recorded = load_demos(demos).for_objects(config.objects)
+    set_random_seed(config.seed)
+    venv = normalize_observations(make_vec_env(config), config)
+    try:
+        recorded.check_compatible(venv.observation_space, venv.action_space)
+    except ValueError:
+        venv.close()
+        raise
+    observations, actions = recorded.flatten()
+    fit_normalizer(venv, observations)
+    data = DemoData(venv.normalize_obs(observations), actions)
+    run.mkdir(parents=True, exist_ok=True)
+    write_json(
+        run / "config.json",
+        {
+            "method": "dapg" if config.ppo.total_steps > 0 else "bc",
+            "train": config.to_dict(),
+            "env_options": env_options(config),
+            "seed": config.seed,
+            "bc": asdict(bc),
+            "dapg": asdict(dapg),
+            "demos": {
+                "path": str(recorded.path),
+                "episodes": len(recorded.episodes),
+                "pairs": len(data),
+            },
+            "versions": package_versions(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        },
+    )
+    model = DAPG("MultiInputPolicy", venv, demos=data, dapg=dapg, **_ppo_kwargs(config, run))
+    history = behaviour_cloning(model.policy, data, bc, seed=config.seed)
+    _write_bc_log(run / "bc.csv", history)
+    return _learn(model, config, run, progress, reset=True)
+
+
+def _ppo_kwargs(config: TrainConfig, run: Path) -> dict[str, Any]:
+    """The PPO arguments :func:`graff.policy.train.train` uses, for the same config."""
+    ppo = config.ppo
+    return {
+        "learning_rate": ppo.learning_rate,
+        "n_steps": ppo.n_steps,
+        "batch_size": ppo.batch_size,
+        "n_epochs": ppo.n_epochs,
+        "gamma": ppo.gamma,
+        "gae_lambda": ppo.gae_lambda,
+        "clip_range": ppo.clip_range,
+        "ent_coef": ppo.ent_coef,
+        "vf_coef": ppo.vf_coef,
+        "max_grad_norm": ppo.max_grad_norm,
+        "policy_kwargs": POLICY_KWARGS,
+        "tensorboard_log": str(run / "tb"),
+        "seed": config.seed,
+        "device": ppo.device,
+        "verbose": 0,
+    }
+
+
+def _write_bc_log(path: Path, history: list[float]) -> None:
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(("epoch", "demo_nll"))
+            writer.writerows(enumerate(history, start=1))
+
+    atomic_write(path, write)

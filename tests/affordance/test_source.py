@@ -1,0 +1,96 @@
+"""From masks to the policy's affordance points: back-projection and PredictedSource."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import trimesh
+
+import graff  # noqa: F401  (registers the env)
+from graff.affordance.dataset import load_depth, load_manifest
+from graff.affordance.files import read_image
+from graff.affordance.source import NoObjectPoints, PredictedSource, mask_to_object_points
+from graff.objects.registry import resolve_object
+from graff.sim import entities
+from graff.sim.camera import CameraPose
+
+
+def camera_of(record: dict) -> tuple[CameraPose, np.ndarray]:
+    camera = record["camera"]
+    pose = CameraPose(np.asarray(camera["position"]), np.asarray(camera["rotation"]))
+    return pose, np.asarray(camera["K"])
+
+
+def surface_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    return trimesh.proximity.closest_point(mesh, points)[1]
+
+
+def reach(asset) -> float:
+    return float(np.linalg.norm(asset.visual.vertices, axis=1).max())
+
+
+def test_true_masks_back_project_onto_the_affordance_region(tiny_data, block_folder):
+    manifest = load_manifest(tiny_data)
+    for record in manifest["samples"]:
+        asset = resolve_object(record["instance"])
+        position = np.asarray(record["object_position"])
+        rotation = np.asarray(record["object_rotation"])
+        region = asset.visual.submesh([asset.affordance_faces], append=True)
+        region.apply_transform(np.block([[rotation, position[:, None]], [0, 0, 0, 1]]))
+        mask = read_image(tiny_data / record["mask"], "L") > 127
+        pose, K = camera_of(record)
+        local = mask_to_object_points(
+            mask, load_depth(tiny_data, record), pose, K, position, rotation, n=64,
+            radius=reach(asset),
+        )  # fmt: skip
+        world = local @ rotation.T + position
+        assert local.shape == (64, 3)
+        assert surface_distance(region, world).max() < 0.005, record["id"]
+
+
+def test_points_off_the_object_are_dropped():
+    pose = CameraPose(np.array([0.0, 0.0, 0.5]), np.eye(3))  # looking straight down
+    K = np.array([[50.0, 0, 8], [0, 50.0, 8], [0, 0, 1]])
+    depth = np.full((16, 16), 0.5)  # the table top everywhere...
+    depth[6:10, 6:10] = 0.45  # ...and a 5 cm tall object in the middle
+    everything = np.ones((16, 16), dtype=bool)
+    points = mask_to_object_points(everything, depth, pose, K, np.zeros(3), np.eye(3), n=5,
+                                   radius=0.06)  # fmt: skip
+    np.testing.assert_allclose(points[:, 2], 0.05, atol=1e-9)
+    with pytest.raises(NoObjectPoints):
+        mask_to_object_points(~everything, depth, pose, K, np.zeros(3), np.eye(3), 5, 0.06)
+    with pytest.raises(ValueError, match="mask is"):
+        mask_to_object_points(everything[:8], depth, pose, K, np.zeros(3), np.eye(3), 5, 0.06)
+
+
+def test_predicted_source_gives_points_on_the_object(tiny_run):
+    source = PredictedSource(tiny_run / "best.pt", num_points=20)
+    env = gym.make("graff/Grasp-v0", object="mug", affordance_source=source)
+    env.reset(seed=0)
+    unwrapped = env.unwrapped
+    points = unwrapped.tracker.tracked
+    assert points.shape == (20, 3)
+    assert (points[:, 2] > entities.TABLE_TOP_Z).all()
+    assert surface_distance(unwrapped.asset.visual, unwrapped.tracker.local).max() < 0.01
+    assert source.last_mask.shape == (64, 64) and source.last_view.rgb.shape == (64, 64, 3)
+    env.close()
+    source.close()
+
+
+def test_an_empty_mask_falls_back_to_the_visible_object(tiny_run, caplog):
+    source = PredictedSource(tiny_run / "best.pt", num_points=20, threshold=1.0)
+    env = gym.make("graff/Grasp-v0", object="mug", affordance_source=source)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+    assert source.fallbacks == {"empty_mask": 2}
+    assert "empty_mask" in caplog.text
+    unwrapped = env.unwrapped
+    assert surface_distance(unwrapped.asset.visual, unwrapped.tracker.local).max() < 0.01
+    env.close()
+    source.close()
+
+
+def test_predicted_source_needs_a_checkpoint():
+    with pytest.raises(ValueError, match="needs affordance_checkpoint"):
+        PredictedSource(None, 20)
