@@ -24,7 +24,7 @@ test: $(STAMP)
 	$(VENV)/bin/pytest -q
 
 bench: $(STAMP)
-	$(VENV)/bin/python benchmarks/bench_env.py
+	$(VENV)/bin/graff bench --out results/bench.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

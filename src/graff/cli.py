@@ -21,6 +21,7 @@ STAGE_CLIS = (
     "graff.baselines.demos_cli",
     "graff.baselines.dapg_cli",
     "graff.quickstart",
+    "graff.bench",
 )
 """Modules that each define ``register(subparsers)``."""
 

@@ -24,9 +24,13 @@ from pathlib import Path
 from typing import Any
 
 from graff.io import read_json, write_json
+from graff.objects.builtin import CATEGORIES
 
 SEEN = ("mug", "hammer", "pan", "knife")
 NOVEL = ("saucepan", "axe")
+"""Objects of the ``cpu`` preset's policies; ``paper`` uses every built-in category."""
+ALL_SEEN = tuple(name for name, spec in CATEGORIES.items() if spec.split == "seen")
+ALL_NOVEL = tuple(name for name, spec in CATEGORIES.items() if spec.split == "novel")
 
 
 @dataclass(frozen=True)
@@ -34,9 +38,10 @@ class QuickstartConfig:
     """Sizes of every stage (see :data:`PRESETS`)."""
 
     affordance_objects: tuple[str, ...] = ("seen",)
-    """Stage I categories (``seen`` expands to the 16 seen built-in categories)."""
-    affordance_eval_objects: tuple[str, ...] = ("seen", "novel")
+    """Stage I training categories (``seen``: the 16 seen built-in categories); Stage I is
+    tested on their held-out instances and on ``novel_objects``."""
     affordance_per_object: int = 60
+    affordance_instances: int = 10
     affordance_preset: str = "cpu"
     affordance_epochs: int | None = 4
     methods: tuple[str, ...] = ("graff", "com", "none")
@@ -56,6 +61,8 @@ PRESETS: dict[str, QuickstartConfig] = {
         affordance_per_object=940,  # ~15k pairs over 16 objects
         affordance_preset="paper",
         affordance_epochs=None,
+        policy_objects=ALL_SEEN,
+        novel_objects=ALL_NOVEL,
         policy_preset="paper",
         policy_steps=150_000_000,
         policy_obs=("image", "proprio", "distances"),
@@ -77,55 +84,63 @@ class Stage:
 
 
 # ----------------------------------------------------------------- Stage I
-def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.affordance.dataset import expand_objects, render_dataset
+def _affordance_sets(config: QuickstartConfig) -> dict[str, tuple[list[str], str]]:
+    """Dataset name -> (objects, split): seen categories split by instance, novel all test."""
+    from graff.affordance.dataset import expand_objects
 
-    names = expand_objects(list(config.affordance_objects)) + expand_objects(["novel"])
-    manifest = render_dataset(
-        names,
-        out / "affordance" / "data",
-        n_per_object=config.affordance_per_object,
-        seed=config.seed,
-        workers=config.workers,
-        progress=True,
-    )
-    return {"data": str(out / "affordance" / "data"), "samples": len(manifest["samples"])}
+    return {
+        "seen": (expand_objects(list(config.affordance_objects)), "instance"),
+        "novel": (expand_objects(list(config.novel_objects)), "test"),
+    }
+
+
+def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.affordance.dataset import render_dataset
+
+    counts = {}
+    for name, (objects, split) in _affordance_sets(config).items():
+        manifest = render_dataset(
+            objects,
+            out / "affordance" / "data" / name,
+            n_per_object=config.affordance_per_object,
+            seed=config.seed,
+            instances=config.affordance_instances,
+            split=split,
+            workers=config.workers,
+        )
+        counts[name] = manifest["counts"]
+    return {"data": str(out / "affordance" / "data"), "counts": counts}
 
 
 def _affordance_train(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     from graff.affordance.train import preset, train
 
-    overrides = {"seed": config.seed}
-    if config.affordance_epochs is not None:
-        overrides["epochs"] = config.affordance_epochs
-    checkpoint = train(
-        preset(config.affordance_preset, **overrides),
-        out / "affordance" / "data",
-        out / "affordance" / "model",
-    )
-    return {"checkpoint": str(checkpoint)}
-
-
-def _affordance_eval(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.affordance.evaluate import evaluate
-
-    checkpoint = read_json(out / "stages" / "affordance-train.json")["outputs"]["checkpoint"]
-    result = evaluate(
-        checkpoint,
-        out / "affordance" / "data",
-        split="test",
-        figure=out / "report" / "affordance_predictions.png",
-    )
-    write_json(out / "affordance" / "iou.json", result)
+    settings = preset(config.affordance_preset, seed=config.seed, epochs=config.affordance_epochs)
+    run = out / "affordance" / "model"
+    summary = train(out / "affordance" / "data" / "seen", run, settings, resume=True)
     return {
-        "mean_iou": result["mean_iou"],
-        "per_object": result["per_object"],
-        "figure": str(out / "report" / "affordance_predictions.png"),
+        "checkpoint": str(run / "best.pt"),
+        "best_val_iou": summary["best_val_iou"],
+        "train_time_s": summary["train_time_s"],
     }
 
 
+def _affordance_eval(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.affordance.evaluate import evaluate, pick_examples, save_figure
+
+    checkpoint = out / "affordance" / "model" / "best.pt"
+    scores, panels = {}, []
+    for name in _affordance_sets(config):
+        result, data, preds = evaluate(checkpoint, out / "affordance" / "data" / name, "test")
+        scores[name] = {"mean_iou": result["mean_iou"], "per_object": result["per_object"]}
+        panels.append((data, preds, pick_examples(data, preds)))
+    figure = save_figure(out / "report" / "affordance_predictions.png", panels, columns=4)
+    write_json(out / "affordance" / "iou.json", scores)
+    return {**scores, "figure": str(figure)}
+
+
 # ---------------------------------------------------------------- Stage II
-def _grid(config: QuickstartConfig):
+def _grid(config: QuickstartConfig, out: Path):
     from graff.evaluation.experiment import GridSpec
 
     return GridSpec.from_dict(
@@ -144,7 +159,10 @@ def _grid(config: QuickstartConfig):
                 "steps": config.policy_steps,
                 "obs": list(config.policy_obs),
             },
-            "eval": {"episodes": config.eval_episodes},
+            "eval": {
+                "episodes": config.eval_episodes,
+                "affordance_checkpoint": str(out / "affordance" / "model" / "best.pt"),
+            },
         }
     )
 
@@ -152,7 +170,7 @@ def _grid(config: QuickstartConfig):
 def _policies(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     from graff.evaluation.experiment import train_cell
 
-    spec = _grid(config)
+    spec = _grid(config, out)
     write_json(out / "stage2" / "grid.json", asdict(spec))
     runs = [train_cell(asdict(spec), m, config.seed, str(out / "stage2")) for m in config.methods]
     return {"runs": runs}
@@ -161,7 +179,7 @@ def _policies(config: QuickstartConfig, out: Path) -> dict[str, Any]:
 def _evaluate(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     from graff.evaluation.experiment import collect, eval_cell
 
-    spec = _grid(config)
+    spec = _grid(config, out)
     for method in config.methods:
         for objects in spec.eval_objects.values():
             for obj in objects:
@@ -176,11 +194,16 @@ def _report(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     stage1 = [
         "## Stage I: affordance anticipation",
         "",
-        f"Mean test IoU (threshold 0.5): **{iou['mean_iou']:.3f}** (paper: 0.804 on ContactDB)",
+        f"Mean test IoU (threshold 0.5): seen categories **{iou['seen']['mean_iou']:.3f}**, "
+        f"novel categories **{iou['novel']['mean_iou']:.3f}** (paper: 0.804 on ContactDB).",
         "",
-        "| object | IoU |",
-        "|---|---|",
-        *[f"| {name} | {value:.3f} |" for name, value in iou["per_object"].items()],
+        "| object | split | IoU |",
+        "|---|---|---|",
+        *[
+            f"| {name} | {split} | {value:.3f} |"
+            for split in ("seen", "novel")
+            for name, value in iou[split]["per_object"].items()
+        ],
         "",
         "![predictions beside ground truth](affordance_predictions.png)",
         "",

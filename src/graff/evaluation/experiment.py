@@ -9,7 +9,7 @@ A grid file (YAML)::
     objects: [mug]                     # training objects (one policy over all of them)
     eval_objects: {seen: [mug], novel: [axe]}   # optional; default: seen = objects
     train: {preset: cpu, steps: 50000, obs: [proprio, distances]}
-    eval: {episodes: 20}
+    eval: {episodes: 20}               # + affordance_checkpoint: Stage I model for novel objects
     robustness: {mass_ratios: [0.5, 1, 2], scale_ratios: [0.8, 1, 1.2], episodes: 5}  # optional
 
 Each training run is a cell ``runs/<method>-s<seed>``; each evaluation chunk a cell
@@ -56,7 +56,7 @@ GRID_KEYS = {
     "robustness",
 }
 TRAIN_KEYS = {"preset", "steps", "obs", "n_envs"}
-EVAL_KEYS = {"episodes", "functional_threshold", "force"}
+EVAL_KEYS = {"episodes", "functional_threshold", "force", "affordance_checkpoint"}
 ROBUSTNESS_KEYS = {"mass_ratios", "scale_ratios", "episodes", "methods"}
 TABLE_FIELDS = (
     "method",
@@ -192,7 +192,13 @@ def eval_cell(
     )
     make_policy, options = policy_factory(source)
     options = {**{k: v for k, v in options.items() if k != "object"}, **CONDITIONS[condition]}
-    config = EvalConfig(seed=seed * 1000, **spec.eval)
+    settings = dict(spec.eval)
+    checkpoint = settings.pop("affordance_checkpoint", None)
+    novel = obj in spec.eval_objects.get("novel", ())
+    if checkpoint and novel and options.get("prior") == "graff":
+        # On novel objects the affordance points come from Stage I, not the ground truth.
+        options.update(affordance_source="predicted", affordance_checkpoint=str(checkpoint))
+    config = EvalConfig(seed=seed * 1000, **settings)
     result = evaluate(make_policy, [obj], options, config, progress=False)
     write_json(
         path,

@@ -47,6 +47,11 @@ class PPOConfig:
     normalize_obs: bool = True
     """Running mean/std normalisation of the non-image streams (SB3's VecNormalize)."""
     device: str = "auto"
+    torch_threads: int = 1
+    """CPU threads of the learner. One keeps results identical across machines (the thread
+    count changes floating-point summation order) and, on a few-core machine, keeps the
+    learner's spinning threads off the cores the env workers need: measured on 2 busy cores,
+    a PPO update took 34 s with 2 threads and 3.8 s with 1."""
 
     @property
     def batch_size(self) -> int:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import logging
-import os
 import pickle
 import random
 import time
@@ -272,6 +271,28 @@ def latest_checkpoint(run: Path) -> tuple[Path, Path] | None:
 
 
 # ----------------------------------------------------------------------- train
+def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
+    """Stable-Baselines3 ``PPO`` arguments for a config (TensorBoard logs under ``run/tb``)."""
+    ppo = config.ppo
+    return {
+        "learning_rate": ppo.learning_rate,
+        "n_steps": ppo.n_steps,
+        "batch_size": ppo.batch_size,
+        "n_epochs": ppo.n_epochs,
+        "gamma": ppo.gamma,
+        "gae_lambda": ppo.gae_lambda,
+        "clip_range": ppo.clip_range,
+        "ent_coef": ppo.ent_coef,
+        "vf_coef": ppo.vf_coef,
+        "max_grad_norm": ppo.max_grad_norm,
+        "policy_kwargs": POLICY_KWARGS,
+        "tensorboard_log": None if run is None else str(run / "tb"),
+        "seed": config.seed,
+        "device": ppo.device,
+        "verbose": 0,
+    }
+
+
 def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     """Train a new run in ``run`` (which must not hold a run already); returns the model path."""
     run = Path(run)
@@ -290,26 +311,7 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     )
     set_random_seed(config.seed)
     venv = normalize_observations(make_vec_env(config), config)
-    ppo = config.ppo
-    model = PPO(
-        "MultiInputPolicy",
-        venv,
-        learning_rate=ppo.learning_rate,
-        n_steps=ppo.n_steps,
-        batch_size=ppo.batch_size,
-        n_epochs=ppo.n_epochs,
-        gamma=ppo.gamma,
-        gae_lambda=ppo.gae_lambda,
-        clip_range=ppo.clip_range,
-        ent_coef=ppo.ent_coef,
-        vf_coef=ppo.vf_coef,
-        max_grad_norm=ppo.max_grad_norm,
-        policy_kwargs=POLICY_KWARGS,
-        tensorboard_log=str(run / "tb"),
-        seed=config.seed,
-        device=ppo.device,
-        verbose=0,
-    )
+    model = PPO("MultiInputPolicy", venv, **ppo_kwargs(config, run))
     return _learn(model, config, run, progress, reset=True)
 
 
@@ -339,8 +341,7 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
 
 def _learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
     remaining = config.ppo.total_steps - model.num_timesteps
-    # Leave the cores to the env workers; the learner gets what is left (at least one).
-    torch.set_num_threads(max(1, (os.cpu_count() or 1) - config.ppo.n_envs))
+    torch.set_num_threads(config.ppo.torch_threads)
     callbacks = CallbackList(
         [
             EpisodeLogger(run / "episodes.csv"),
