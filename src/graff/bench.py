@@ -34,39 +34,70 @@ STATE_OBS = ("proprio", "distances")
 
 
 # ---------------------------------------------------------------------- env
-def _rate(fn, steps: int) -> float:
-    start = time.perf_counter()
-    fn(steps)
-    return steps / (time.perf_counter() - start)
+EPISODE = 200
+"""Steps between resets, for the env and its raw-physics anchor alike."""
 
 
-def raw_physics_rate(model: mujoco.MjModel, frame_skip: int, steps: int) -> float:
-    """Env steps per second of bare ``mj_step`` (``frame_skip`` substeps), constant controls."""
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+class _Stepper:
+    """Steps one thing (an env, or bare physics standing in for it) in timed chunks."""
 
-    def run(n: int) -> None:
+    def __init__(self, step, reset) -> None:
+        self.step, self.reset, self.count, self.seconds = step, reset, 0, 0.0
+        self.reset()
+
+    def run(self, n: int) -> None:
+        start = time.perf_counter()
         for _ in range(n):
-            mujoco.mj_step(model, data, nstep=frame_skip)
+            self.step(self.count % 256)
+            self.count += 1
+            if self.count % EPISODE == 0:
+                self.reset()
+        self.seconds += time.perf_counter() - start
 
-    run(50)
-    return _rate(run, steps)
+    @property
+    def rate(self) -> float:
+        return self.count / self.seconds
 
 
-def env_rate(env: gym.Env, steps: int, seed: int = 0) -> float:
-    """Steps per second of ``env.step`` with random actions (resets included)."""
+def _env_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepper:
+    """``env.step`` with a fixed sequence of random actions, reset every episode."""
+    return _Stepper(lambda i: env.step(actions[i]), lambda: env.reset(seed=seed))
+
+
+def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepper:
+    """Bare ``mj_step`` x frame skip on the env's model, from the env's reset state, with the
+    controls the same actions command (the linear map onto each actuator's range)."""
+    base = env.unwrapped
+    model, frame_skip = base.model, base.frame_skip
+    low, high = model.actuator_ctrlrange.T
+    controls = low + (actions + 1.0) * 0.5 * (high - low)
     env.reset(seed=seed)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(256)]
+    data = mujoco.MjData(model)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    start_state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, base.data, start_state, spec)
 
-    def run(n: int) -> None:
-        for i in range(n):
-            _, _, terminated, truncated, _ = env.step(actions[i % len(actions)])
-            if terminated or truncated:
-                env.reset()
+    def step(i: int) -> None:
+        data.ctrl[:] = controls[i]
+        mujoco.mj_step(model, data, nstep=frame_skip)
 
-    run(50)
-    return _rate(run, steps)
+    def reset() -> None:
+        mujoco.mj_setState(model, data, start_state, spec)
+        mujoco.mj_forward(model, data)
+
+    return _Stepper(step, reset)
+
+
+def interleaved_rates(steppers: dict[str, _Stepper], steps: int, chunk: int = 100) -> dict:
+    """Steps/s of each stepper, measured in alternating chunks so that a machine's load
+    changes hit them all alike (ratios stay meaningful on a busy machine)."""
+    for stepper in steppers.values():  # warm-up
+        stepper.run(20)
+        stepper.count, stepper.seconds = 0, 0.0
+    for _ in range(max(1, steps // chunk)):
+        for stepper in steppers.values():
+            stepper.run(chunk)
+    return {name: stepper.rate for name, stepper in steppers.items()}
 
 
 def render_pass_ms(env: gym.Env, repeats: int = 200) -> float:
@@ -83,36 +114,49 @@ def env_benchmark(steps: int = 2000, object_name: str = "mug") -> dict[str, Any]
     """The env against raw physics and against AdroitHandRelocate-v1 (see module docstring)."""
     import graff  # noqa: F401  (registers graff/Grasp-v0)
 
-    state_env = gym.make("graff/Grasp-v0", object=object_name, obs=STATE_OBS)
-    image_env = gym.make("graff/Grasp-v0", object=object_name, obs=("image", *STATE_OBS))
-    frame_skip = state_env.unwrapped.frame_skip
-    raw = raw_physics_rate(state_env.unwrapped.model, frame_skip, steps)
-    state = env_rate(state_env, steps)
-    image = env_rate(image_env, max(200, steps // 10))
-    render_ms = render_pass_ms(image_env)
-    state_env.close()
-    image_env.close()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         import gymnasium_robotics  # noqa: F401  (registers the Adroit envs)
 
         adroit = gym.make("AdroitHandRelocate-v1")
-    adroit_raw = raw_physics_rate(adroit.unwrapped.model, adroit.unwrapped.frame_skip, steps)
-    adroit_env = env_rate(adroit, steps)
-    adroit.close()
+    state_env = gym.make("graff/Grasp-v0", object=object_name, obs=STATE_OBS)
+    image_env = gym.make("graff/Grasp-v0", object=object_name, obs=("image", *STATE_OBS))
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (256, state_env.action_space.shape[0])).astype(np.float32)
+    adroit_actions = rng.uniform(-1, 1, (256, adroit.action_space.shape[0])).astype(np.float32)
+    rates = interleaved_rates(
+        {
+            "raw": _physics_stepper(state_env, actions),
+            "state": _env_stepper(state_env, actions),
+            "adroit_raw": _physics_stepper(adroit, adroit_actions),
+            "adroit": _env_stepper(adroit, adroit_actions),
+        },
+        steps,
+    )
+    image = interleaved_rates(
+        {"state": _env_stepper(state_env, actions), "image": _env_stepper(image_env, actions)},
+        max(200, steps // 5),
+        chunk=50,
+    )
+    render_ms = render_pass_ms(image_env)
+    for env in (state_env, image_env, adroit):
+        env.close()
+    raw, state = rates["raw"], rates["state"]
     return {
         "object": object_name,
-        "frame_skip": frame_skip,
+        "frame_skip": state_env.unwrapped.frame_skip,
         "raw_physics_steps_per_s": raw,
         "env_state_steps_per_s": state,
-        "env_image_steps_per_s": image,
+        "env_image_steps_per_s": image["image"],
         "rgbd_render_pass_ms": render_ms,
-        "adroit_relocate_raw_steps_per_s": adroit_raw,
-        "adroit_relocate_env_steps_per_s": adroit_env,
+        "adroit_relocate_raw_steps_per_s": rates["adroit_raw"],
+        "adroit_relocate_env_steps_per_s": rates["adroit"],
         "ratio_state_vs_raw": state / raw,
-        "ratio_adroit_env_vs_its_raw": adroit_env / adroit_raw,
-        "ratio_state_vs_adroit_env": state / adroit_env,
-        "image_overhead_ms_beyond_render": 1000 / image - 1000 / state - render_ms,
+        "ratio_adroit_env_vs_its_raw": rates["adroit"] / rates["adroit_raw"],
+        "ratio_state_vs_adroit_env": state / rates["adroit"],
+        "image_overhead_ms_beyond_render": 1000 / image["image"]
+        - 1000 / image["state"]
+        - render_ms,
     }
 
 
