@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import graff  # noqa: F401
 from graff.objects.asset import AssetError
+from graff.sim import entities
 from graff.sim.config import ConfigError
 
 
@@ -47,6 +48,22 @@ def test_episode_is_200_steps_and_truncates(block):
         _, _, terminated, truncated, _ = env.step(hold)
         assert not terminated
         assert truncated == (step == 199)
+
+
+def test_an_object_knocked_off_lands_on_the_floor_and_the_episode_goes_on(block):
+    env = make(block, obs=("proprio", "distances"))
+    env.reset(seed=0, options={"yaw": 0.0})
+    unwrapped = env.unwrapped
+    adr = unwrapped._world.object_qpos
+    unwrapped.data.qpos[adr] = 0.6  # beyond the table's edge (half size 0.45 m)
+    mujoco.mj_forward(unwrapped.model, unwrapped.data)
+    for _ in range(120):
+        _, reward, terminated, truncated, info = env.step(unwrapped.hold_action())
+        assert not terminated and not truncated
+    assert info["fell"] and not info["success"]
+    resting = unwrapped.data.qpos[adr + 2]
+    assert resting == pytest.approx(entities.FLOOR_Z, abs=0.1)  # on the floor
+    assert np.isfinite(reward) and reward < 0  # far from the affordance: penalised
 
 
 def test_object_rests_on_the_table_under_zero_motion(block):

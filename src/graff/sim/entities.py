@@ -24,6 +24,9 @@ from graff.objects.asset import ObjectAsset
 
 TABLE_TOP_Z = 0.0
 TABLE_HALF_SIZE = (0.45, 0.45, 0.025)
+FLOOR_Z = -0.75
+"""Height of the floor under the table: an object knocked off lands there and stays in
+the episode (bounded distances, no early end to escape the affordance penalty)."""
 
 ARM_JOINTS = ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
 ARM_KP = {
@@ -136,6 +139,17 @@ def _add_hand_point_sites(spec: mujoco.MjSpec) -> None:
         )
     spec.body("palm").add_site(
         name="graff_palm", pos=[0.011, -0.015, 0.05], size=[0.004, 0, 0], group=4
+    )
+
+
+def add_floor(spec: mujoco.MjSpec) -> mujoco.MjsGeom:
+    """An infinite floor plane at :data:`FLOOR_Z`."""
+    return spec.worldbody.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0.0, 0.0, 0.05],
+        pos=[0.0, 0.0, FLOOR_Z],
+        rgba=[0.35, 0.35, 0.38, 1.0],
     )
 
 
@@ -302,6 +316,7 @@ def build_grasp_spec(
     spec.option.timestep = 0.002
     # Implicit integration of the servos' velocity feedback keeps stiff position control stable.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    add_floor(spec)
     add_table(spec)
     add_object(spec, asset, mass=mass, scale=scale)
     add_cameras(spec)

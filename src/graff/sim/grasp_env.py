@@ -45,7 +45,9 @@ DEPTH_RANGE_M = 1.0
 AFFORDANCE_SIGMA_FRACTION = 1 / 32
 """Falloff of the affordance channel, as a fraction of the image height."""
 FALL_HEIGHT_M = -0.05
-"""The episode ends when the object's centre drops below this (off the table)."""
+"""``info["fell"]``: the object's centre is below this (knocked off the table). The episode
+goes on to its 200 steps: ending it early would let a policy escape the (negative)
+affordance reward by knocking the object off, which PPO learns within 40k steps."""
 VIDEO_SIZE = (480, 480)
 _HAND, _OBJECT, _TABLE = 1, 2, 4
 PERTURBATION_DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
@@ -316,8 +318,7 @@ class GraspEnv(gym.Env):
         reward = sum(getattr(self.config.reward, name) * value for name, value in terms.items())
         obs = self._observe(state)
         self._last_obs = obs
-        fell = state.object_com[2] < FALL_HEIGHT_M
-        return obs, float(reward), bool(fell), False, self._info(state, terms)
+        return obs, float(reward), False, False, self._info(state, terms)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -464,6 +465,7 @@ class GraspEnv(gym.Env):
             "affordance_distance": state.affordance_distance,
             "palm_com_distance": float(np.linalg.norm(state.hand_points[-1] - state.object_com)),
             "tracking_frozen": self.tracker.frozen,
+            "fell": bool(state.object_com[2] < FALL_HEIGHT_M),
             "unstable": False,
             "object": self.asset.name,
         }
