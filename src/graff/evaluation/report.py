@@ -85,10 +85,21 @@ def plot_bars(table: dict, condition: str, path: Path) -> Path:
     return _save(fig, path)
 
 
+CURVE_COLUMNS = {
+    "success": "training success % (rolling {window} episodes)",
+    "final_affordance_distance": "final hand-affordance distance (m)",
+}
+"""episodes.csv columns drawn as training curves, with their axis labels."""
+
+
 def training_curves(
-    out: Path, methods: list[str]
+    out: Path, methods: list[str], column: str = "success"
 ) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
-    """Per method, per seed: (timesteps, rolling success) from each run's episodes.csv."""
+    """Per method, per seed: (timesteps, rolling mean of ``column``) from each episodes.csv.
+
+    ``success`` is a 0/1 flag; ``final_affordance_distance`` is in metres (episodes without
+    a value, e.g. objects without a contact map, are left out).
+    """
     curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for method in methods:
         for run in sorted((out / "runs").glob(f"{method}-s*")):
@@ -97,13 +108,18 @@ def training_curves(
                 continue
             with path.open() as f:
                 rows = list(csv.DictReader(f))
-            if not rows:
+            if column == "success":
+                values = [float(r["success"] == "True") for r in rows]
+                steps = [int(r["timesteps"]) for r in rows]
+            else:
+                kept = [r for r in rows if r[column] not in ("", "nan")]
+                values = [float(r[column]) for r in kept]
+                steps = [int(r["timesteps"]) for r in kept]
+            if not values:
                 continue
-            steps = np.array([int(r["timesteps"]) for r in rows])
-            success = np.array([r["success"] == "True" for r in rows], dtype=float)
-            window = min(CURVE_WINDOW, len(success))
-            rolling = np.convolve(success, np.ones(window) / window, mode="valid")
-            curves.setdefault(method, []).append((steps[window - 1 :], rolling))
+            window = min(CURVE_WINDOW, len(values))
+            rolling = np.convolve(values, np.ones(window) / window, mode="valid")
+            curves.setdefault(method, []).append((np.array(steps[window - 1 :]), rolling))
     return curves
 
 
@@ -114,31 +130,36 @@ def samples_to_level(curve: tuple[np.ndarray, np.ndarray], level: float) -> floa
     return float(steps[reached[0]]) if len(reached) else None
 
 
-def plot_curves(curves: dict, path: Path) -> tuple[Path, dict[str, float | None]]:
-    """Success against samples (mean over seeds); returns the samples to 30 % success."""
-    fig, ax = plt.subplots(figsize=(5.5, 3.4))
+def plot_curves(out: Path, methods: list[str], path: Path) -> tuple[Path, dict[str, float | None]]:
+    """Success and final hand-affordance distance against samples (mean ± std over seeds);
+    returns the samples each method needed to reach 30 % training success."""
+    fig, axes = plt.subplots(1, len(CURVE_COLUMNS), figsize=(11, 3.4))
     to_level: dict[str, float | None] = {}
-    for method, runs in curves.items():
-        grid = np.linspace(0, max(s[-1] for s, _ in runs), 100)
-        values = np.array([np.interp(grid, s, v, left=0.0) for s, v in runs])
-        ax.plot(grid, 100 * values.mean(axis=0), label=method)
-        if len(runs) > 1:
-            ax.fill_between(
-                grid,
-                100 * (values.mean(0) - values.std(0)),
-                100 * (values.mean(0) + values.std(0)),
-                alpha=0.2,
-            )
-        hits = [samples_to_level(r, SUCCESS_LEVEL) for r in runs]
-        to_level[method] = float(np.mean(hits)) if all(h is not None for h in hits) else None
-    if not curves:
-        ax.text(0.5, 0.5, "no finished training episode yet", ha="center", transform=ax.transAxes)
-    ax.axhline(100 * SUCCESS_LEVEL, color="grey", lw=0.8, ls="--")
-    ax.set_xlabel("environment steps (samples)")
-    ax.set_ylabel(f"training success % (rolling {CURVE_WINDOW} episodes)")
-    ax.set_ylim(0, 100)
-    if curves:
-        ax.legend(fontsize=8)
+    for ax, (column, label) in zip(axes, CURVE_COLUMNS.items(), strict=True):
+        curves = training_curves(out, methods, column)
+        scale = 100.0 if column == "success" else 1.0
+        for method, runs in curves.items():
+            grid = np.linspace(0, max(s[-1] for s, _ in runs), 100)
+            values = scale * np.array([np.interp(grid, s, v) for s, v in runs])
+            mean, std = values.mean(axis=0), values.std(axis=0)
+            ax.plot(grid, mean, label=f"{method} ({len(runs)} seeds)")
+            if len(runs) > 1:
+                ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
+            if column == "success":
+                hits = [samples_to_level(r, SUCCESS_LEVEL) for r in runs]
+                to_level[method] = (
+                    float(np.mean(hits)) if all(h is not None for h in hits) else None
+                )
+        if not curves:
+            ax.text(0.5, 0.5, "no finished episode yet", ha="center", transform=ax.transAxes)
+        if column == "success":
+            ax.axhline(100 * SUCCESS_LEVEL, color="grey", lw=0.8, ls="--")
+            ax.set_ylim(0, 100)
+        ax.set_xlabel("environment steps (samples)")
+        ax.set_ylabel(label.format(window=CURVE_WINDOW))
+        if curves:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
     return _save(fig, path), to_level
 
 
@@ -252,9 +273,7 @@ def write_report(
         lines.append(f"![bars {condition}]({figure.name})")
     trained = [m for m in methods if (out / "runs" / f"{m}-s{grid['seeds'][0]}").is_dir()]
     if trained:
-        figure, to_level = plot_curves(
-            training_curves(out, trained), folder / "training_curves.png"
-        )
+        figure, to_level = plot_curves(out, trained, folder / "training_curves.png")
         lines += [
             "",
             "## Training curves",
