@@ -241,6 +241,22 @@ def test_instability_ends_the_episode_cleanly(block):
     assert not terminated and not info["unstable"] and np.isfinite(reward)
 
 
+def test_a_mujoco_fatal_error_ends_the_episode_as_unstable(block, monkeypatch):
+    env = make(block, obs=("proprio", "distances"))
+    env.reset(seed=0)
+    unwrapped = env.unwrapped
+    assert unwrapped.model.narena == entities.ARENA_BYTES and unwrapped.model.nconmax == -1
+
+    def overflow(*args, **kwargs):
+        raise mujoco.FatalError("mj_stackAlloc: out of memory")
+
+    monkeypatch.setattr(mujoco, "mj_step", overflow)
+    _, reward, terminated, _, info = env.step(unwrapped.hold_action())
+    assert terminated and info["unstable"] and reward == 0.0
+    assert unwrapped.unstable_count == 1
+    assert unwrapped.perturb("+x", force=1.0, steps=5) == {"held": False, "held_steps": 0}
+
+
 def test_image_channels(block):
     env = make(block, obs=("image",), image_size=(64, 64))
     obs, _ = env.reset(seed=0, options={"yaw": 0.0})

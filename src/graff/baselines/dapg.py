@@ -8,7 +8,10 @@ any other method. One run is one policy, usually for one object.
    observations and then frozen, so behaviour cloning, the demo term and the RL phase all
    see the same inputs.
 2. **Behaviour cloning** (:func:`behaviour_cloning`): maximise the log-likelihood of the
-   demo actions under the policy's Gaussian (this fits the mean and the std).
+   demo actions under the policy's Gaussian (this fits the mean and the std). Every demo
+   batch, here and in the demo term below, gets Gaussian noise on its normalised
+   observations (``obs_noise``): 25 clean demonstrations alone give a policy that drifts
+   off them within tens of steps.
 3. **Fine-tuning** (:class:`DAPG`): DAPG used natural policy gradient; here it is PPO whose
    loss gets, per minibatch, the demo term ``w_k * NLL_demo`` with
    ``NLL_demo = -mean log pi(a_demo | s_demo)`` over a minibatch of demo pairs and
@@ -39,15 +42,16 @@ from stable_baselines3.common.utils import explained_variance, set_random_seed
 from stable_baselines3.common.vec_env import VecNormalize
 from torch.nn import functional as F
 
-from graff.baselines.demos import load_demos
+from graff.baselines.demos import Demos
 from graff.io import atomic_write, write_json
 from graff.io import versions as package_versions
 from graff.policy.config import TrainConfig, env_options
-from graff.policy.network import POLICY_KWARGS
-from graff.policy.train import _learn, make_vec_env, normalize_observations
+from graff.policy.train import learn, make_vec_env, normalize_observations, ppo_kwargs
 
 DemoBatch = tuple[dict[str, np.ndarray], np.ndarray]
 """Normalised observations (per stream, (B, ...)) and actions (B, A)."""
+DEMO_OBS_NOISE = 0.3
+"""Default noise on the normalised demo observations (:class:`DemoData`)."""
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,7 @@ class BCConfig:
         learning_rate: Adam's learning rate.
     """
 
-    epochs: int = 50
+    epochs: int = 100
     batch_size: int = 256
     learning_rate: float = 1e-3
 
@@ -89,16 +93,28 @@ class DAPGConfig:
 
 @dataclass
 class DemoData:
-    """Demonstration pairs as the policy sees them: normalised observations, actions."""
+    """Demonstration pairs as the policy sees them: normalised observations, actions.
+
+    ``obs_noise`` is the std of the Gaussian noise :meth:`batch` adds to the non-image
+    observations, so the policy also answers states a little off the demos.
+    """
 
     observations: dict[str, np.ndarray]
     actions: np.ndarray
+    obs_noise: float = 0.0
 
     def __len__(self) -> int:
         return len(self.actions)
 
-    def batch(self, indices: np.ndarray) -> DemoBatch:
-        return {k: v[indices] for k, v in self.observations.items()}, self.actions[indices]
+    def batch(self, indices: np.ndarray, rng: np.random.Generator) -> DemoBatch:
+        """The pairs at ``indices``, their observations perturbed with noise from ``rng``."""
+        observations = {}
+        for key, value in self.observations.items():
+            value = value[indices]
+            if self.obs_noise > 0 and key != "image":
+                value = value + rng.normal(0.0, self.obs_noise, value.shape).astype(value.dtype)
+            observations[key] = value
+        return observations, self.actions[indices]
 
 
 def fit_normalizer(venv: VecNormalize, observations: dict[str, np.ndarray]) -> None:
@@ -121,7 +137,10 @@ def demo_log_prob(policy: ActorCriticPolicy, batch: DemoBatch) -> th.Tensor:
 def behaviour_cloning(
     policy: ActorCriticPolicy, demos: DemoData, config: BCConfig, seed: int = 0
 ) -> list[float]:
-    """Maximise the demo actions' log-likelihood; returns the mean demo NLL of each epoch."""
+    """Maximise the demo actions' log-likelihood; returns each epoch's mean demo NLL.
+
+    The NLL is over the (noisy) batches of :meth:`DemoData.batch`.
+    """
     rng = np.random.default_rng(seed)
     optimizer = th.optim.Adam(policy.parameters(), lr=config.learning_rate)
     policy.set_training_mode(True)
@@ -130,8 +149,8 @@ def behaviour_cloning(
         order = rng.permutation(len(demos))
         losses = []
         for start in range(0, len(order), config.batch_size):
-            loss = -demo_log_prob(policy, demos.batch(order[start : start + config.batch_size]))
-            loss = loss.mean()
+            batch = demos.batch(order[start : start + config.batch_size], rng)
+            loss = -demo_log_prob(policy, batch).mean()
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -164,7 +183,8 @@ class DAPG(PPO):
 
     def sample_demos(self) -> DemoBatch:
         size = self.dapg.demo_batch_size or self.batch_size
-        return self.demos.batch(self._demo_rng.integers(len(self.demos), size=size))
+        indices = self._demo_rng.integers(len(self.demos), size=size)
+        return self.demos.batch(indices, self._demo_rng)
 
     def minibatch_loss(
         self,
@@ -237,34 +257,36 @@ class DAPG(PPO):
 
 
 def train_dapg(
-    demos: str | Path,
+    demos: Demos,
     config: TrainConfig,
     run: str | Path,
     bc: BCConfig | None = None,
     dapg: DAPGConfig | None = None,
+    obs_noise: float = DEMO_OBS_NOISE,
     progress: bool = True,
 ) -> Path:
     """Behaviour cloning on ``demos``, then DAPG for ``config.ppo.total_steps`` env steps.
 
-    Uses the demos of ``config.objects`` only; the file must fit the env that ``config``
-    describes (ValueError "mismatched demonstration file" otherwise). ``run`` gets the layout
-    of :func:`graff.policy.train.train` plus ``bc.csv`` (demo NLL per BC epoch). Returns the
-    path of the final ``model.zip``.
+    Uses the demos of ``config.objects`` only; they must fit the env that ``config``
+    describes (:class:`~graff.baselines.demos.DemoMismatchError` otherwise).
+    ``obs_noise`` is :class:`DemoData`'s. ``run`` gets the layout of
+    :func:`graff.policy.train.train` plus ``bc.csv`` (demo NLL per BC epoch).
+    Returns the path of the final ``model.zip``.
     """
     bc, dapg, run = bc or BCConfig(), dapg or DAPGConfig(), Path(run)
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run")
-    recorded = load_demos(demos).for_objects(config.objects)
+    recorded = demos.for_objects(config.objects)
     set_random_seed(config.seed)
     venv = normalize_observations(make_vec_env(config), config)
     try:
-        recorded.check_compatible(venv.observation_space, venv.action_space)
+        recorded.check_compatible(venv.observation_space, venv.action_space, config.prior)
     except ValueError:
         venv.close()
         raise
     observations, actions = recorded.flatten()
     fit_normalizer(venv, observations)
-    data = DemoData(venv.normalize_obs(observations), actions)
+    data = DemoData(venv.normalize_obs(observations), actions, obs_noise)
     run.mkdir(parents=True, exist_ok=True)
     write_json(
         run / "config.json",
@@ -279,37 +301,16 @@ def train_dapg(
                 "path": str(recorded.path),
                 "episodes": len(recorded.episodes),
                 "pairs": len(data),
+                "obs_noise": obs_noise,
             },
             "versions": package_versions(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         },
     )
-    model = DAPG("MultiInputPolicy", venv, demos=data, dapg=dapg, **_ppo_kwargs(config, run))
+    model = DAPG("MultiInputPolicy", venv, demos=data, dapg=dapg, **ppo_kwargs(config, run))
     history = behaviour_cloning(model.policy, data, bc, seed=config.seed)
     _write_bc_log(run / "bc.csv", history)
-    return _learn(model, config, run, progress, reset=True)
-
-
-def _ppo_kwargs(config: TrainConfig, run: Path) -> dict[str, Any]:
-    """The PPO arguments :func:`graff.policy.train.train` uses, for the same config."""
-    ppo = config.ppo
-    return {
-        "learning_rate": ppo.learning_rate,
-        "n_steps": ppo.n_steps,
-        "batch_size": ppo.batch_size,
-        "n_epochs": ppo.n_epochs,
-        "gamma": ppo.gamma,
-        "gae_lambda": ppo.gae_lambda,
-        "clip_range": ppo.clip_range,
-        "ent_coef": ppo.ent_coef,
-        "vf_coef": ppo.vf_coef,
-        "max_grad_norm": ppo.max_grad_norm,
-        "policy_kwargs": POLICY_KWARGS,
-        "tensorboard_log": str(run / "tb"),
-        "seed": config.seed,
-        "device": ppo.device,
-        "verbose": 0,
-    }
+    return learn(model, config, run, progress, reset=True)
 
 
 def _write_bc_log(path: Path, history: list[float]) -> None:

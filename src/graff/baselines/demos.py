@@ -97,11 +97,12 @@ class Demos:
         return list(dict.fromkeys(e.object for e in self.episodes))
 
     def for_objects(self, objects: Sequence[str]) -> Demos:
-        """The episodes of ``objects`` only; ValueError if one of them has none."""
+        """The episodes of ``objects`` only; :class:`DemoMismatchError` if one has none."""
         missing = sorted(set(objects) - set(self.objects))
         if missing:
-            raise ValueError(
-                f"{self.path}: no demonstrations of {missing}; the file has {self.objects}"
+            raise DemoMismatchError(
+                f"{self.path}: mismatched demonstration file: no demonstrations of "
+                f"{missing}; the file has {self.objects}"
             )
         episodes = [e for e in self.episodes if e.object in objects]
         return Demos(self.path, episodes, self.attrs)
@@ -117,10 +118,15 @@ class Demos:
         }
         return obs, np.concatenate([e.actions for e in self.episodes])
 
-    def check_compatible(self, observation_space: spaces.Dict, action_space: spaces.Box) -> None:
-        """Raise :class:`DemoMismatchError` unless the demos fit an env's spaces."""
+    def check_compatible(
+        self, observation_space: spaces.Dict, action_space: spaces.Box, prior: str
+    ) -> None:
+        """Raise :class:`DemoMismatchError` unless the demos fit an env's spaces and prior."""
         env_shapes = {key: tuple(space.shape) for key, space in observation_space.spaces.items()}
         problems = []
+        priors = sorted({str(e.env_options.get("prior")) for e in self.episodes})
+        if priors != [prior]:
+            problems.append(f"recorded with prior {priors}, the env has prior {prior!r}")
         mine, theirs = set(self.observation_shapes), set(env_shapes)
         if mine - theirs:
             problems.append(f"streams {sorted(mine - theirs)} are not in the env")
@@ -212,13 +218,15 @@ def _write_episode(group: h5py.Group, episode: DemoEpisode) -> None:
 def load_demos(path: str | Path) -> Demos:
     """Read a demonstration file written by :func:`write_demos` (or :func:`record_demos`).
 
-    Raises FileNotFoundError for a missing file and ValueError for a file that is not a
-    graff demonstration file, has another format version, holds no episodes, or whose
-    episodes disagree on the observation shapes or the action size.
+    Raises FileNotFoundError for a missing file and ValueError for a file that is empty, is
+    not a graff demonstration file, has another format version, holds no episodes, or whose
+    episodes disagree on the observation shapes, the action size or their own lengths.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: demonstration file not found")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path}: empty demonstration file (0 bytes)")
     try:
         handle = h5py.File(path, "r")
     except OSError as err:
@@ -232,8 +240,9 @@ def load_demos(path: str | Path) -> Demos:
                 f"{path}: format version {attrs['format_version']}, "
                 f"this graff reads version {FORMAT_VERSION}"
             )
+        groups = handle.get("episodes", {})
         try:
-            episodes = [_read_episode(group) for _, group in sorted(handle["episodes"].items())]
+            episodes = [_read_episode(group) for _, group in sorted(groups.items())]
         except KeyError as err:
             raise ValueError(f"{path}: corrupt demonstration file ({err})") from err
     if not episodes:
@@ -245,6 +254,13 @@ def load_demos(path: str | Path) -> Demos:
         shapes = {key: value.shape[1:] for key, value in episode.observations.items()}
         if shapes != demos.observation_shapes or episode.actions.shape[1:] != (demos.action_size,):
             raise ValueError(f"{path}: episode {index} has other observation or action shapes")
+        steps = len(episode)
+        lengths = {len(v) for v in episode.observations.values()}
+        if lengths != {steps + 1} or len(episode.rewards) != steps or len(episode.success) != steps:
+            raise ValueError(
+                f"{path}: episode {index} is corrupt: {steps} actions need {steps + 1} "
+                f"observations and {steps} rewards and success flags"
+            )
     return demos
 
 

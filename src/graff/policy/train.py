@@ -312,13 +312,18 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     set_random_seed(config.seed)
     venv = normalize_observations(make_vec_env(config), config)
     model = PPO("MultiInputPolicy", venv, **ppo_kwargs(config, run))
-    return _learn(model, config, run, progress, reset=True)
+    return learn(model, config, run, progress, reset=True)
 
 
 def resume(run: str | Path, progress: bool = True, total_steps: int | None = None) -> Path:
     """Continue an interrupted run from its newest checkpoint (or finish if already done)."""
     run = Path(run)
     meta = read_json(run / "config.json", "run config (is this a graff run directory?)")
+    if meta.get("method") in ("dapg", "bc"):
+        raise ValueError(
+            f"{run}: a {meta['method']} run; resuming it as PPO would drop the demonstration "
+            "term (start it again with graff dapg train)"
+        )
     config = TrainConfig.from_dict(meta["train"])
     if total_steps is not None:
         config = config.with_ppo(total_steps=total_steps)
@@ -336,10 +341,11 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     )
     _set_rng_state(state["rng"])
     logger.info("resuming %s at step %d", run, model.num_timesteps)
-    return _learn(model, config, run, progress, reset=False)
+    return learn(model, config, run, progress, reset=False)
 
 
-def _learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
+def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
+    """Run ``model.learn`` to ``config``'s total steps with graff's callbacks; save the policy."""
     remaining = config.ppo.total_steps - model.num_timesteps
     torch.set_num_threads(config.ppo.torch_threads)
     callbacks = CallbackList(

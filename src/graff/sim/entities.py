@@ -24,6 +24,8 @@ from graff.objects.asset import ObjectAsset
 
 TABLE_TOP_Z = 0.0
 TABLE_HALF_SIZE = (0.45, 0.45, 0.025)
+ARENA_BYTES = 32 << 20
+"""MuJoCo's per-MjData arena for contacts and constraints."""
 FLOOR_Z = -0.75
 """Height of the floor under the table: an object knocked off lands there and stays in
 the episode (bounded distances, no early end to escape the affordance penalty)."""
@@ -314,6 +316,9 @@ def build_grasp_spec(
     spec = load_adroit_spec()
     spec.modelname = f"graff_grasp_{asset.name}"
     spec.option.timestep = 0.002
+    # Adroit's legacy caps (100 contacts, 500 constraint rows, an 8 MiB arena) overflow when
+    # a hand closes on a many-piece object (~150 contacts): size the arena instead.
+    spec.nconmax, spec.njmax, spec.memory = -1, -1, ARENA_BYTES
     # Implicit integration of the servos' velocity feedback keeps stiff position control stable.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     add_floor(spec)

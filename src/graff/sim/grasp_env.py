@@ -309,10 +309,13 @@ class GraspEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError("action contains NaN or Inf")
         self.data.ctrl[:] = self._ctrl_low + (action + 1.0) * self._ctrl_half_span
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._steps += 1
+        try:
+            mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        except mujoco.FatalError as err:  # e.g. the arena overflows: count it, end the episode
+            return self._unstable_transition(str(err))
         if self._is_unstable():
-            return self._unstable_transition()
+            return self._unstable_transition("NaN/Inf or a bad-acceleration warning")
         state = self._measure(track=True)
         terms = self._reward_terms(state)
         reward = sum(getattr(self.config.reward, name) * value for name, value in terms.items())
@@ -354,7 +357,11 @@ class GraspEnv(gym.Env):
         try:
             self.data.xfrc_applied[body, :3] = force * axis
             for _ in range(steps):
-                mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+                try:
+                    mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+                except mujoco.FatalError as err:
+                    logger.warning("perturbation of %s failed: %s", self.asset.name, err)
+                    break
                 if self._is_unstable():
                     break
                 state = self._measure(track=False)
@@ -389,12 +396,13 @@ class GraspEnv(gym.Env):
         self._warnings_seen = count
         return bad or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
 
-    def _unstable_transition(self):
+    def _unstable_transition(self, reason: str):
         self.unstable_count += 1
         logger.warning(
-            "simulation unstable (object %s, step %d): episode ended; %d so far",
+            "simulation unstable (object %s, step %d: %s): episode ended; %d so far",
             self.asset.name,
             self._steps,
+            reason,
             self.unstable_count,
         )
         mujoco.mj_resetData(self.model, self.data)  # leave no NaN behind
