@@ -94,3 +94,17 @@ def test_an_empty_mask_falls_back_to_the_visible_object(tiny_run, caplog):
 def test_predicted_source_needs_a_checkpoint():
     with pytest.raises(ValueError, match="needs affordance_checkpoint"):
         PredictedSource(None, 20)
+
+
+def test_env_options_select_the_predicted_source(tiny_run):
+    """``affordance_source="predicted"`` with a checkpoint, as ``gym.make`` options."""
+    env = gym.make("graff/Grasp-v0", object="mug", affordance_source="predicted",
+                   affordance_checkpoint=str(tiny_run / "best.pt"))  # fmt: skip
+    unwrapped = env.unwrapped
+    try:
+        assert isinstance(unwrapped.source, PredictedSource)
+        env.reset(seed=0)
+        assert unwrapped.tracker.tracked.shape == (20, 3)
+        assert surface_distance(unwrapped.asset.visual, unwrapped.tracker.local).max() < 0.01
+    finally:
+        env.close()

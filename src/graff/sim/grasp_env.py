@@ -89,8 +89,8 @@ class GraspEnv(gym.Env):
 
     Args:
         render_mode: ``None`` or ``"rgb_array"`` (frames from a fixed third-person camera).
-        affordance_source: optional object giving the affordance points at reset (overrides
-            the configured source; Stage I's predictor plugs in here).
+        affordance_source: ``"ground_truth"`` or ``"predicted"`` (the config option), or an
+            object giving the affordance points at reset (overrides the configured source).
         **options: fields of :class:`~graff.sim.config.EnvConfig`.
     """
 
@@ -99,9 +99,12 @@ class GraspEnv(gym.Env):
     def __init__(
         self,
         render_mode: str | None = None,
-        affordance_source: AffordanceSource | None = None,
+        affordance_source: AffordanceSource | str | None = None,
         **options: Any,
     ) -> None:
+        if isinstance(affordance_source, str):  # "ground_truth" / "predicted": a config option
+            options["affordance_source"] = affordance_source
+            affordance_source = None
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ConfigError(f"unknown render_mode {render_mode!r}; allowed: None, 'rgb_array'")
         self.config = EnvConfig.from_kwargs(**options)
