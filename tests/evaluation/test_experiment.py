@@ -86,8 +86,9 @@ def test_interrupted_grid_resumes_without_redoing_cells(tiny_grid):
 
 
 def test_report_has_every_figure(tiny_grid):
-    report = write_report(tiny_grid)
+    report = write_report(tiny_grid, extra_sections=["## Stage I: affordance anticipation", ""])
     text = report.read_text()
+    assert text.index("## Stage I") < text.index("## Results")
     folder = report.parent
     for name in (
         "bars_clean.png",

@@ -254,6 +254,7 @@ def write_report(
         f"Methods {', '.join(methods)}; seeds {grid['seeds']}; conditions "
         f"{', '.join(grid['conditions'])}; training objects {', '.join(grid['objects'])}.",
         "",
+        *(extra_sections or []),
         "## Results (mean ± std over seeds)",
         "",
         "| method | condition | split | success % | stability % | functionality % | "
