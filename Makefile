@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 quickstart: $(STAMP)
-	$(VENV)/bin/graff sim video --object mug --policy expert --out runs/quickstart/episode.mp4
+	$(VENV)/bin/graff quickstart
 
 test: $(STAMP)
 	$(VENV)/bin/pytest -q

@@ -40,15 +40,15 @@ class QuickstartConfig:
     affordance_objects: tuple[str, ...] = ("seen",)
     """Stage I training categories (``seen``: the 16 seen built-in categories); Stage I is
     tested on their held-out instances and on ``novel_objects``."""
-    affordance_per_object: int = 60
-    affordance_instances: int = 10
+    affordance_per_object: int = 40
+    affordance_instances: int = 5
     affordance_preset: str = "cpu"
     affordance_epochs: int | None = 4
     methods: tuple[str, ...] = ("graff", "com", "none")
     policy_objects: tuple[str, ...] = SEEN
     novel_objects: tuple[str, ...] = NOVEL
     policy_preset: str = "cpu"
-    policy_steps: int = 40_000
+    policy_steps: int = 12_288
     policy_obs: tuple[str, ...] = ("proprio", "distances")
     eval_episodes: int = 4
     seed: int = 0
@@ -59,6 +59,7 @@ PRESETS: dict[str, QuickstartConfig] = {
     "cpu": QuickstartConfig(),
     "paper": QuickstartConfig(
         affordance_per_object=940,  # ~15k pairs over 16 objects
+        affordance_instances=10,
         affordance_preset="paper",
         affordance_epochs=None,
         policy_objects=ALL_SEEN,

@@ -163,6 +163,16 @@ def test_corrupt_manifest_is_a_clear_error(tmp_path):
         load_split(tmp_path, "train")
 
 
+def test_dataset_without_samples_is_a_clear_error(tiny_data, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny_data, copy)
+    manifest = load_manifest(copy)
+    manifest["samples"], manifest["counts"] = [], {"train": 0, "val": 0, "test": 0}
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"manifest.json: no train samples \(train 0"):
+        load_split(copy, "train")
+
+
 def test_corrupt_image_is_a_clear_error(tiny_data, tmp_path):
     copy = tmp_path / "copy"
     shutil.copytree(tiny_data, copy)

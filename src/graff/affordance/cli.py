@@ -67,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--preset",
         choices=("cpu", "paper"),
         default="cpu",
-        help="cpu: ResNet-18 from scratch, 128 px; paper: ResNet-50, 256 px",
+        help="cpu: MobileNet-V2 from scratch, 128 px; paper: ResNet-50, 256 px",
     )
     train.add_argument("--epochs", type=int, help="override the preset's epochs")
     train.add_argument("--seed", type=int, help="override the preset's seed")
@@ -120,6 +120,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     reproduce.add_argument("--out", type=Path, default=Path("runs/affordance_cpu"), metavar="DIR")
     reproduce.add_argument("--results", type=Path, default=Path("results/affordance_cpu.json"))
     reproduce.add_argument("--workers", type=int, default=2, help="render processes (2)")
+    reproduce.add_argument(
+        "--per-object", type=int, default=100, metavar="K", help="seen samples per category (100)"
+    )
+    reproduce.add_argument(
+        "--instances", type=int, default=10, help="instances of each seen category (10)"
+    )
+    reproduce.add_argument(
+        "--split",
+        choices=("instance", "sample"),
+        default="instance",
+        help="seen train/val/test by instance (held-out shapes, default) or by sample "
+        "(new views of the training objects; with --instances 1, the paper's protocol)",
+    )
     _add_contactdb_option(reproduce)
     reproduce.set_defaults(func=_reproduce)
 
@@ -204,7 +217,14 @@ def _reproduce(args: argparse.Namespace) -> int:
     from graff.affordance.experiment import Experiment, reproduce
 
     results = reproduce(
-        Experiment(preset=args.preset, workers=args.workers, contactdb_root=args.contactdb_root),
+        Experiment(
+            preset=args.preset,
+            per_object=args.per_object,
+            instances=args.instances,
+            split=args.split,
+            workers=args.workers,
+            contactdb_root=args.contactdb_root,
+        ),
         args.out,
         args.results,
     )

@@ -43,8 +43,9 @@ import numpy as np
 from tqdm import tqdm
 
 from graff import __version__
-from graff.affordance.files import read_image, read_json, write_json, write_png
+from graff.affordance.files import read_image, write_png
 from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, render_object_view
+from graff.io import read_json, write_json
 from graff.objects.asset import ObjectAsset
 from graff.objects.builtin import CATEGORIES, builtin_names
 from graff.objects.contactdb import contactdb_names

@@ -1,7 +1,10 @@
 """The whole Stage I experiment, one resumable command (``graff affordance reproduce``).
 
 1. render the training set: every built-in *seen* category, ``instances`` instances each,
-   split 80:10:10 by instance (test instances are shapes never trained on);
+   split 80:10:10 by instance (``split="instance"``: test instances are shapes never trained
+   on; their contact blobs are drawn at random on the functional part, so they cannot be
+   predicted exactly) or by sample (``split="sample"``, the paper's protocol with one
+   instance per category: test images are new views of the training objects);
 2. render evaluation sets: the built-in *novel* categories and, when found, the ContactDB
    objects (real scans with real human contact maps), all in test;
 3. train the preset on the training set;
@@ -19,9 +22,12 @@ from pathlib import Path
 from graff import __version__
 from graff.affordance.dataset import expand_objects, render_dataset
 from graff.affordance.evaluate import evaluate, pick_examples, save_figure
-from graff.affordance.files import write_json
 from graff.affordance.train import preset, train
+from graff.io import write_json
 from graff.objects.contactdb import contactdb_names
+
+SEEN_SPLITS = ("instance", "sample")
+"""Split rules of the seen set (the evaluation sets are all test)."""
 
 
 @dataclass(frozen=True)
@@ -31,8 +37,10 @@ class Experiment:
     Attributes:
         preset: training preset (``cpu`` or ``paper``).
         per_object: training-set samples per seen category (spread over its instances).
-        instances: instances (seeds) of each built-in category.
+        instances: instances (seeds) of each seen category.
+        split: split rule of the seen set, ``"instance"`` or ``"sample"``.
         eval_per_object: samples per object of the novel and ContactDB sets.
+        eval_instances: instances of each novel category.
         workers: render processes.
         seed: seed of the rendered views.
         contactdb_root: ContactDB folder (default: found as :mod:`graff.objects.contactdb`
@@ -40,12 +48,18 @@ class Experiment:
     """
 
     preset: str = "cpu"
-    per_object: int = 250
+    per_object: int = 100
     instances: int = 10
-    eval_per_object: int = 50
+    split: str = "instance"
+    eval_per_object: int = 20
+    eval_instances: int = 10
     workers: int = 2
     seed: int = 0
     contactdb_root: str | Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.split not in SEEN_SPLITS:
+            raise ValueError(f"unknown split {self.split!r}; allowed: {', '.join(SEEN_SPLITS)}")
 
 
 def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | Path) -> dict:
@@ -56,12 +70,13 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     render = {"seed": experiment.seed, "image_size": size, "workers": experiment.workers}
     sets = {
         "seen": render_dataset(
-            expand_objects(["seen"]), out / "data" / "seen",
+            expand_objects(["seen"]), out / "data" / "seen", split=experiment.split,
             n_per_object=experiment.per_object, instances=experiment.instances, **render,
         ),
         "novel": render_dataset(
             expand_objects(["novel"]), out / "data" / "novel", split="test",
-            n_per_object=experiment.eval_per_object, instances=experiment.instances, **render,
+            n_per_object=experiment.eval_per_object, instances=experiment.eval_instances,
+            **render,
         ),
     }  # fmt: skip
     if contactdb_names(experiment.contactdb_root):
@@ -93,7 +108,5 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
         results[name] = scores
         panels.append((data, preds, pick_examples(data, preds)))
     results["figure"] = str(save_figure(out / "predictions.png", panels, columns=4))
-    results_path = Path(results_path)
-    results_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(results_path, results)
     return results

@@ -1,38 +1,19 @@
-"""Atomic writes and checked reads of the JSON and PNG files Stage I keeps on disk."""
+"""Atomic writes and checked reads of Stage I's PNG files (JSON: :mod:`graff.io`)."""
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-
-def write_json(path: str | Path, payload: dict) -> None:
-    """Write JSON to a temporary file, then rename it into place."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    os.replace(tmp, path)
-
-
-def read_json(path: str | Path) -> dict:
-    """A JSON file, with a one-line error naming it when it is not valid JSON."""
-    path = Path(path)
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: invalid JSON ({err.msg}, line {err.lineno})") from err
+from graff.io import atomic_write
 
 
 def write_png(path: str | Path, array: np.ndarray) -> None:
     """Write an array as a PNG (uint8 grey/RGB or uint16 grey) atomically."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    Image.fromarray(array).save(tmp, format="PNG")
-    os.replace(tmp, path)
+    image = Image.fromarray(array)
+    atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
 
 
 def read_image(path: str | Path, mode: str | None) -> np.ndarray:

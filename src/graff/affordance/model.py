@@ -9,7 +9,6 @@ checkpoint so a checkpoint rebuilds its own network), and :func:`dice_loss` and
 
 from __future__ import annotations
 
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -21,6 +20,8 @@ import numpy as np
 import segmentation_models_pytorch as smp
 import torch
 from torch import nn
+
+from graff.io import atomic_write
 
 CHECKPOINT_FORMAT = "graff-affordance-checkpoint"
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -98,10 +99,7 @@ def iou(pred: np.ndarray, truth: np.ndarray) -> float:
 # ---------------------------------------------------------------- checkpoints
 def save_checkpoint(path: str | Path, payload: dict) -> None:
     """``torch.save`` to a temporary file, then rename: never a half-written checkpoint."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save({"format": CHECKPOINT_FORMAT, **payload}, tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda tmp: torch.save({"format": CHECKPOINT_FORMAT, **payload}, tmp))
 
 
 def load_checkpoint(path: str | Path) -> dict:

@@ -31,7 +31,6 @@ from tqdm import tqdm
 from graff import __version__
 from graff.affordance.dataset import SplitData, load_manifest, load_split
 from graff.affordance.evaluate import score
-from graff.affordance.files import write_json
 from graff.affordance.model import (
     ModelConfig,
     build_model,
@@ -41,6 +40,7 @@ from graff.affordance.model import (
     save_checkpoint,
     to_input,
 )
+from graff.io import write_json
 
 logger = logging.getLogger(__name__)
 
@@ -88,15 +88,17 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(
         model=ModelConfig(encoder="resnet50", image_size=256), lr=1e-4, batch_size=8, epochs=20
     ),
-    # Trains from scratch on a CPU: ResNet-18 encoder, a slim FPN head, 128-pixel crops.
+    # Trains from scratch on two shared CPU cores: MobileNet-V2 encoder (a third of
+    # ResNet-18's step time), a slim FPN head, 128-pixel crops, one torch thread.
     "cpu": TrainConfig(
         model=ModelConfig(
-            encoder="resnet18", image_size=128, pyramid_channels=64, segmentation_channels=32
+            encoder="mobilenet_v2", image_size=128, pyramid_channels=64, segmentation_channels=32
         ),
         loss="dice+bce",
         lr=1e-3,
-        batch_size=16,
-        epochs=12,
+        batch_size=8,
+        epochs=10,
+        threads=1,
     ),
 }
 """Named configurations (``--preset``)."""

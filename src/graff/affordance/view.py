@@ -82,7 +82,8 @@ def render_object_view(
             ids, types = np.moveaxis(renderer.render(), -1, 0)
         finally:
             renderer.disable_segmentation_rendering()
-        geoms = np.where(types == mujoco.mjtObj.mjOBJ_GEOM, ids, -1).astype(np.int32)
+        # int(): comparing an array with the pybind11 enum itself runs per element in Python.
+        geoms = np.where(types == int(mujoco.mjtObj.mjOBJ_GEOM), ids, -1).astype(np.int32)
     height, width = depth.shape
     pose = CameraPose.of(data, camera)
     K = intrinsics(float(model.cam_fovy[model.camera(camera).id]), width, height)
