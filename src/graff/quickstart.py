@@ -41,14 +41,17 @@ class QuickstartConfig:
     """Stage I training categories (``seen``: the 16 seen built-in categories); Stage I is
     tested on their held-out instances and on ``novel_objects``."""
     affordance_per_object: int = 40
-    affordance_instances: int = 5
+    affordance_instances: int = 1
+    affordance_split: str = "sample"
+    """``sample``: new views of the training objects (the paper's ContactDB protocol; fast);
+    ``instance``: held-out instances of each category (harder, needs ~10 instances)."""
     affordance_preset: str = "cpu"
-    affordance_epochs: int | None = 4
+    affordance_epochs: int | None = 8
     methods: tuple[str, ...] = ("graff", "com", "none")
     policy_objects: tuple[str, ...] = SEEN
     novel_objects: tuple[str, ...] = NOVEL
     policy_preset: str = "cpu"
-    policy_steps: int = 12_288
+    policy_steps: int = 8192
     policy_obs: tuple[str, ...] = ("proprio", "distances")
     eval_episodes: int = 4
     seed: int = 0
@@ -60,6 +63,7 @@ PRESETS: dict[str, QuickstartConfig] = {
     "paper": QuickstartConfig(
         affordance_per_object=940,  # ~15k pairs over 16 objects
         affordance_instances=10,
+        affordance_split="instance",
         affordance_preset="paper",
         affordance_epochs=None,
         policy_objects=ALL_SEEN,
@@ -71,6 +75,18 @@ PRESETS: dict[str, QuickstartConfig] = {
         workers=16,
     ),
 }
+
+
+SECONDS_PER = {
+    "instance": 4.0,  # build one object instance's scene and renderer
+    "image": 0.25,  # render and write one (image, mask, depth) sample
+    "image_epoch": 0.04,  # one training image through the FPN, one epoch
+    "policy_step": 1 / 150,  # one PPO env step, learning included
+    "episode": 2.0,  # one evaluation episode with its stability test
+    "video": 15.0,  # record one episode video
+}
+"""Costs behind the time estimates, measured on a 2-core CPU (they scale with the machine)."""
+N_SEEN = sum(spec.split == "seen" for spec in CATEGORIES.values())
 
 
 @dataclass(frozen=True)
@@ -90,7 +106,7 @@ def _affordance_sets(config: QuickstartConfig) -> dict[str, tuple[list[str], str
     from graff.affordance.dataset import expand_objects
 
     return {
-        "seen": (expand_objects(list(config.affordance_objects)), "instance"),
+        "seen": (expand_objects(list(config.affordance_objects)), config.affordance_split),
         "novel": (expand_objects(list(config.novel_objects)), "test"),
     }
 
@@ -218,15 +234,29 @@ STAGES: tuple[Stage, ...] = (
         "affordance-data",
         "render (image, affordance mask) pairs",
         _affordance_data,
-        lambda c: {"objects": c.affordance_objects, "per_object": c.affordance_per_object},
-        lambda c: 0.05 * 21 * c.affordance_per_object,
+        lambda c: {
+            "objects": c.affordance_objects,
+            "per_object": c.affordance_per_object,
+            "instances": c.affordance_instances,
+            "split": c.affordance_split,
+        },
+        lambda c: (
+            (N_SEEN * c.affordance_instances + len(c.novel_objects)) * SECONDS_PER["instance"]
+            + (N_SEEN + len(c.novel_objects)) * c.affordance_per_object * SECONDS_PER["image"]
+        ),
     ),
     Stage(
         "affordance-train",
         "train the FPN affordance model (Dice loss)",
         _affordance_train,
         lambda c: {"preset": c.affordance_preset, "epochs": c.affordance_epochs},
-        lambda c: 25.0 * (c.affordance_epochs or 20) * c.affordance_per_object / 60,
+        lambda c: (
+            0.8
+            * N_SEEN
+            * c.affordance_per_object
+            * (c.affordance_epochs or 20)
+            * SECONDS_PER["image_epoch"]
+        ),
     ),
     Stage(
         "affordance-eval",
@@ -246,7 +276,7 @@ STAGES: tuple[Stage, ...] = (
             "preset": c.policy_preset,
             "obs": c.policy_obs,
         },
-        lambda c: len(c.methods) * c.policy_steps / 250,
+        lambda c: len(c.methods) * c.policy_steps * SECONDS_PER["policy_step"],
     ),
     Stage(
         "evaluate",
@@ -254,7 +284,10 @@ STAGES: tuple[Stage, ...] = (
         _evaluate,
         lambda c: {"episodes": c.eval_episodes, "novel": c.novel_objects},
         lambda c: (
-            len(c.methods) * (len(c.policy_objects) + len(c.novel_objects)) * c.eval_episodes * 1.5
+            len(c.methods)
+            * (len(c.policy_objects) + len(c.novel_objects))
+            * c.eval_episodes
+            * SECONDS_PER["episode"]
         ),
     ),
     Stage(
@@ -262,7 +295,7 @@ STAGES: tuple[Stage, ...] = (
         "figures, tables and episode videos",
         _report,
         lambda c: {},
-        lambda c: 15.0 * len(c.methods),
+        lambda c: 2 * len(c.methods) * SECONDS_PER["video"],
     ),
 )
 
