@@ -40,18 +40,18 @@ class QuickstartConfig:
     affordance_objects: tuple[str, ...] = ("seen",)
     """Stage I training categories (``seen``: the 16 seen built-in categories); Stage I is
     tested on their held-out instances and on ``novel_objects``."""
-    affordance_per_object: int = 40
+    affordance_per_object: int = 50
     affordance_instances: int = 1
     affordance_split: str = "sample"
     """``sample``: new views of the training objects (the paper's ContactDB protocol; fast);
     ``instance``: held-out instances of each category (harder, needs ~10 instances)."""
     affordance_preset: str = "cpu"
-    affordance_epochs: int | None = 8
+    affordance_epochs: int | None = 16
     methods: tuple[str, ...] = ("graff", "com", "none")
     policy_objects: tuple[str, ...] = SEEN
     novel_objects: tuple[str, ...] = NOVEL
     policy_preset: str = "cpu"
-    policy_steps: int = 8192
+    policy_steps: int = 20_480
     policy_obs: tuple[str, ...] = ("proprio", "distances")
     eval_episodes: int = 4
     seed: int = 0
@@ -78,14 +78,15 @@ PRESETS: dict[str, QuickstartConfig] = {
 
 
 SECONDS_PER = {
-    "instance": 4.0,  # build one object instance's scene and renderer
-    "image": 0.25,  # render and write one (image, mask, depth) sample
-    "image_epoch": 0.04,  # one training image through the FPN, one epoch
-    "policy_step": 1 / 150,  # one PPO env step, learning included
-    "episode": 2.0,  # one evaluation episode with its stability test
-    "video": 15.0,  # record one episode video
+    "instance": 1.0,  # build one object instance's scene and renderer
+    "image": 0.03,  # render and write one (image, mask, depth) sample
+    "image_epoch": 0.03,  # one training image through the FPN, one epoch
+    "policy_step": 1 / 300,  # one PPO env step, learning included
+    "episode": 0.6,  # one evaluation episode with its stability test
+    "video": 6.0,  # record one episode video
 }
-"""Costs behind the time estimates, measured on a 2-core CPU (they scale with the machine)."""
+"""Costs behind the time estimates, measured on a quiet 2-core CPU (2026-12-14: the whole
+cpu preset took 4.4 min at 40 images/category, 8 epochs and 8k PPO steps)."""
 N_SEEN = sum(spec.split == "seen" for spec in CATEGORIES.values())
 
 
