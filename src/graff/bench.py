@@ -262,8 +262,6 @@ def run(
             f"unknown benchmark(s) {sorted(unknown)}; allowed: {', '.join(BENCHMARKS)}"
         )
     results: dict[str, Any] = {"versions": versions()}
-    # Training first: torch's optimiser loads triton, which segfaults when it is first
-    # imported after Mesa's EGL (the env benchmark's renderer) in the same process.
     if "training" in which:
         results["training"] = training_benchmark(preset, STATE_OBS, object_name)
     if "env" in which:

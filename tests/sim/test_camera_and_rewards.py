@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -112,3 +115,19 @@ def test_tracker_follows_the_pose_and_adds_noise():
     assert np.allclose(truth, [[1.0, 0.1, 0], [0.8, 0, 0]])
     tracked = tracker.update(truth, np.random.default_rng(0))
     assert 0 < np.abs(tracked - truth).max() < 0.05
+
+
+def test_rendering_then_training_in_one_process():
+    """Mesa's EGL and triton (torch's optimisers) both bundle LLVM: triton imported after a
+    GL context segfaulted the process. Render first, then build an optimiser."""
+    script = (
+        "import gymnasium as gym, graff, torch\n"
+        "env = gym.make('graff/Grasp-v0', object='mug', obs=('image',), image_size=(32, 32))\n"
+        "env.reset(seed=0)\n"
+        "torch.optim.Adam([torch.zeros(1, requires_grad=True)])\n"
+        "print('ok')\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0 and "ok" in result.stdout, result.stderr[-2000:]

@@ -1,9 +1,10 @@
 """``graff expert``: run the scripted expert, the simulation's physics check.
 
-``graff expert run --objects mug hammer --episodes 20`` runs the expert on each object with
-yaws spread evenly over [0°, 180°] and reports success (held off the table for the last 50
-steps), stability (the held grasp survives a push along each of six axes) and functionality
-(a successful grasp within a distance threshold of the affordance region).
+``graff expert run --objects mug hammer --episodes 20`` evaluates
+:class:`~graff.baselines.expert.ScriptedExpert` with graff's evaluation protocol
+(:func:`graff.evaluation.protocol.evaluate`): yaws spread evenly over [0°, 180°], success,
+stability and functionality per object. It is ``graff evaluate expert`` with the expert's
+extras (a mass override, no-stability, videos); ``--json`` prints the same shape.
 """
 
 from __future__ import annotations
@@ -11,17 +12,20 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from graff.evaluation import metrics
+
+if TYPE_CHECKING:
+    from graff.evaluation.protocol import EvalConfig
 
 _DESCRIPTION = (
     "Run the scripted expert (privileged state: object pose and ground-truth affordance "
     "points) on each object for K episodes with yaws spread evenly over [0, 180] degrees, "
     "and report per-object success (object held off the table for the last 50 of 200 "
     "steps), stability (the grasp holds through a push of --force N along each of six axes, "
-    "each from the end-of-episode state) and functionality (a successful grasp with the "
-    "hand within --functional-threshold of the affordance region)."
+    "each from the end-of-episode state) and functionality (the share of successful grasps "
+    "with the hand within --functional-threshold of the affordance region)."
 )
 
 
@@ -69,93 +73,80 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         default=None,
         metavar="DIR",
-        help="save each object's first episode as DIR/OBJECT.mp4 (half speed)",
+        help="record each object's first --video-episodes episodes as DIR/NAME-K.mp4",
     )
+    run.add_argument(
+        "--video-episodes",
+        type=int,
+        default=1,
+        metavar="N",
+        help="episodes per object to record with --video (default: 1)",
+    )
+    run.add_argument("--out", type=Path, help="write results.json and episodes.csv here")
     run.add_argument("--json", action="store_true", help="print the results as JSON")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    results = evaluate_expert(
-        args.objects,
+    from graff.evaluation.cli import _print_table
+    from graff.evaluation.protocol import EvalConfig, evaluate, policy_factory, write_results
+
+    if args.video_episodes < 1:
+        raise ValueError(f"--video-episodes must be >= 1, got {args.video_episodes}")
+    config = EvalConfig(
         episodes=args.episodes,
         seed=args.seed,
-        mass=args.mass,
         force=args.force,
         functional_threshold=args.functional_threshold,
         stability=not args.no_stability,
-        video_dir=args.video,
     )
+    options: dict[str, Any] = {} if args.mass is None else {"mass": args.mass}
+    make_policy, _ = policy_factory("expert")
+    result = {
+        "policy": "expert",
+        **evaluate(make_policy, args.objects, options, config, progress=not args.no_progress),
+    }
+    if args.out:
+        write_results(result, args.out)
+    if args.video is not None:
+        record_videos(args.objects, args.video, config, args.video_episodes, options)
     if args.json:
-        print(json.dumps(results, indent=2))
+        printable = {k: v for k, v in result.items() if k != "episodes"}
+        print(json.dumps(printable, indent=2, default=str))
     else:
-        print(_table(results))
+        _print_table([result])
     return 0
 
 
-def evaluate_expert(
+def record_videos(
     objects: list[str],
-    episodes: int,
-    seed: int = 0,
-    mass: float | None = None,
-    force: float = metrics.PERTURBATION_FORCE_N,
-    functional_threshold: float = metrics.FUNCTIONAL_DISTANCE_M,
-    stability: bool = True,
-    video_dir: Path | None = None,
-) -> dict[str, Any]:
-    """Run the expert on each object; per-object and mean success, stability, functionality.
+    folder: Path,
+    config: EvalConfig,
+    count: int,
+    env_options: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Record the expert's first ``count`` protocol episodes per object (same seeds and yaws).
 
-    Returns ``{"per_object": {name: {"success", "stability", "functionality", "episodes"}},
-    "mean": {...}}``; rates are shares of all episodes (functionality counts functional
-    successful grasps).
+    Videos go to ``folder/NAME-K.mp4``, NAME the object's name (``:`` becomes ``_``).
     """
     import gymnasium as gym
 
-    import graff  # noqa: F401  (registers the env)
-    from graff.baselines.expert import ScriptedExpert, run_episode
-    from graff.evaluation.protocol import evenly_spread_yaws, stability_test
-    from graff.sim.video import save_video
+    from graff.baselines.expert import ScriptedExpert
+    from graff.evaluation.protocol import evenly_spread_yaws
+    from graff.sim.video import record_episode
 
-    per_object: dict[str, dict[str, float]] = {}
-    yaws = evenly_spread_yaws(episodes)
+    yaws = evenly_spread_yaws(config.episodes)[:count]
+    paths = []
     for name in objects:
-        record = video_dir is not None
         env = gym.make(
-            "graff/Grasp-v0", object=name, mass=mass, render_mode="rgb_array" if record else None
+            "graff/Grasp-v0", object=name, render_mode="rgb_array", **(env_options or {})
         )
         expert = ScriptedExpert(env)
-        counts = {"success": 0, "stability": 0, "functionality": 0}
+        stem = env.unwrapped.asset.name.replace(":", "_")
         for k, yaw in enumerate(yaws):
-            result = run_episode(env, expert, seed=seed + k, yaw=float(yaw), record=record)
-            success = result.held(metrics.HOLD_STEPS)
-            stable = (
-                success and stability and stability_test(env, force, metrics.PERTURBATION_STEPS)
-            )
-            functional = metrics.grasp_functional(
-                success, result.affordance_distance[-1], functional_threshold
-            )
-            counts["success"] += success
-            counts["stability"] += bool(stable)
-            counts["functionality"] += functional
-            if record:
-                assert video_dir is not None
-                save_video(result.frames, video_dir / f"{result.object}.mp4", fps=50)
-                record = False
+            path = folder / f"{stem}-{k}.mp4"
+            record_episode(env, expert, path, seed=config.seed + k, yaw=float(yaw))
+            paths.append(path)
         env.close()
-        row = {key: value / episodes for key, value in counts.items()}
-        per_object[name] = {**row, "episodes": episodes}
-    keys = ("success", "stability", "functionality")
-    mean = {key: sum(row[key] for row in per_object.values()) / len(per_object) for key in keys}
-    return {"per_object": per_object, "mean": mean}
-
-
-def _table(results: dict[str, Any]) -> str:
-    lines = [f"{'object':<16}{'success':>9}{'stability':>11}{'function':>10}"]
-    rows = [*results["per_object"].items(), ("mean", results["mean"])]
-    for name, row in rows:
-        lines.append(
-            f"{name:<16}{row['success']:>9.2f}{row['stability']:>11.2f}{row['functionality']:>10.2f}"
-        )
-    return "\n".join(lines)
+    return paths

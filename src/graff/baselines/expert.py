@@ -10,7 +10,8 @@ points from the environment (``env.unwrapped``) and grasps from above in five ph
    clears the object's top), then settles;
 3. **close**: fingertips and thumb tip sweep level towards each other across the object
    (the palm rises and falls with the fingers' arc so the tips stay at the same height);
-4. **squeeze**: the distal joints flex past contact: the servo errors set the grip force;
+4. **squeeze**: the distal joints and the thumb flex past contact: the servo errors set the
+   grip force;
 5. **lift**: the palm rises straight up and holds until the episode ends.
 
 Where to grasp is planned once per episode (:func:`plan_grasp`): among candidate centres on
@@ -80,7 +81,7 @@ def _default_closed() -> dict[str, float]:
 
 
 def _default_squeeze() -> dict[str, float]:
-    return _hand((1.6, 1.0, 0.6), (1.0, 1.0, 0.0, 0.0, 0.0))
+    return _hand((1.6, 1.0, 0.6), (1.0, 0.5, 0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,8 @@ class ExpertConfig:
         thumb_squeeze: how much further (m) the thumb tip's target moves while squeezing.
         thumb_lead: fraction of the closing sweep by which the thumb leads the fingers (it
             reaches the object first; the fingers then press the object against it).
+        thumb_grip: how far (0..1) the thumb's targets blend towards ``squeeze_hand``'s
+            thumb entries while squeezing: past the object, so its servos press harder.
         tip_margin: least gap (m) between the open tips and the object.
         tip_clearance: height (m) of the lowest tip above the table at the grasp.
         clearance: least height (m) of the palm surface above the object's top under it.
@@ -127,8 +130,9 @@ class ExpertConfig:
         via_hand: halfway through the closing sweep (rad): keeps the thumb tip level.
         closed_hand: end of the closing sweep (rad): the fingertips past the object. The
             thumb follows the same open -> via -> closed path but stops at the object.
-        squeeze_hand: final finger joint targets (rad): the distal joints flex too (its
-            thumb entries are unused: the thumb's target moves ``thumb_squeeze`` on).
+        squeeze_hand: final joint targets (rad): the fingers' distal joints flex too; the
+            thumb's target moves ``thumb_squeeze`` on along its path and ``thumb_grip`` of
+            the way to these thumb entries.
     """
 
     approach_steps: int = 35
@@ -144,6 +148,7 @@ class ExpertConfig:
     thumb_press: float = 0.03
     thumb_squeeze: float = 0.02
     thumb_lead: float = 0.4
+    thumb_grip: float = 0.5
     tip_margin: float = 0.004
     tip_clearance: float = 0.002
     clearance: float = 0.01
@@ -571,63 +576,10 @@ class ScriptedExpert:
                 self._carried += cfg.payload_filter * (carried - self._carried)
             self._q_cmd = self._q_ik + self._carried * cfg.payload_feedforward * self._payload()
         finger_targets = (1 - squeezing) * self._path(fingers) + squeezing * self._postures[3]
-        hand = np.where(self._thumb, self._path(thumb), finger_targets)
+        grip = squeezing * cfg.thumb_grip
+        thumb_targets = (1 - grip) * self._path(thumb) + grip * self._postures[3]
+        hand = np.where(self._thumb, thumb_targets, finger_targets)
         ctrl = self._ctrl_start.copy()
         ctrl[self._arm_actuators] = self._q_cmd
         ctrl[self._hand_actuators] = hand
         return base.action_for_ctrl(ctrl)
-
-
-@dataclass
-class EpisodeResult:
-    """One expert episode.
-
-    Attributes:
-        object: object name.
-        seed: reset seed.
-        yaw: object yaw at reset (degrees).
-        success: per-step ``info["success"]`` flags.
-        affordance_distance: per-step ``info["affordance_distance"]`` (m).
-        frames: rendered frames (with ``record=True``).
-    """
-
-    object: str
-    seed: int
-    yaw: float
-    success: list[bool]
-    affordance_distance: list[float]
-    frames: list[np.ndarray] = field(default_factory=list)
-
-    def held(self, last: int = 50) -> bool:
-        """Whether the object was held off the table for (at least) the last ``last`` steps."""
-        return len(self.success) >= last and all(self.success[-last:])
-
-
-def run_episode(
-    env: gym.Env,
-    expert: ScriptedExpert,
-    seed: int,
-    yaw: float | None = None,
-    record: bool = False,
-) -> EpisodeResult:
-    """Reset ``env`` (with ``seed`` and optional ``yaw`` in degrees) and run the expert to the end.
-
-    The episode ends when the env terminates or truncates, or after the env's configured
-    ``max_episode_steps``. With ``record``, frames come from ``env.render()`` (needs
-    ``render_mode="rgb_array"``).
-    """
-    options = {} if yaw is None else {"yaw": float(yaw)}
-    _, info = env.reset(seed=seed, options=options)
-    expert.reset()
-    result = EpisodeResult(str(info["object"]), seed, float(info["yaw"]), [], [])
-    if record:
-        result.frames.append(env.render())
-    terminated = truncated = False
-    max_steps = env.unwrapped.config.max_episode_steps
-    while not (terminated or truncated) and len(result.success) < max_steps:
-        _, _, terminated, truncated, info = env.step(expert.act(None))
-        result.success.append(bool(info["success"]))
-        result.affordance_distance.append(float(info["affordance_distance"]))
-        if record:
-            result.frames.append(env.render())
-    return result

@@ -6,6 +6,9 @@ row-major with row 0 at the top. ``K`` is the 3x3 intrinsic matrix in pixels.
 
 from __future__ import annotations
 
+import functools
+import importlib
+import importlib.util
 from dataclasses import dataclass
 
 import mujoco
@@ -68,10 +71,29 @@ def ndc_to_metric_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarr
     return (d_coef / (buffer.astype(np.float64) + c_coef)).astype(np.float32)
 
 
+@functools.cache
+def load_triton_before_gl() -> None:
+    """Import triton, when installed, before the first OpenGL context of the process.
+
+    Mesa's software renderer (llvmpipe, behind ``MUJOCO_GL=egl`` here) and triton (pulled in
+    by torch's optimisers) each carry their own LLVM: importing triton after a Mesa context
+    exists segfaults the process, importing it first is fine (0.15 s, once).
+    """
+    if importlib.util.find_spec("triton") is not None:
+        importlib.import_module("triton")
+
+
+def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """A ``mujoco.Renderer``, safe to create before torch trains (see above)."""
+    load_triton_before_gl()
+    return mujoco.Renderer(model, height=height, width=width)
+
+
 class RGBDRenderer(mujoco.Renderer):
     """``mujoco.Renderer`` that reads colour and metric depth from a single render pass."""
 
     def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
+        load_triton_before_gl()
         super().__init__(model, height=height, width=width)
         self._rgb = np.empty((height, width, 3), dtype=np.uint8)
         self._depth = np.empty((height, width), dtype=np.float32)

@@ -35,7 +35,7 @@ from graff.sim.affordance_points import (
     PointTracker,
     affordance_channel,
 )
-from graff.sim.camera import CameraPose, RGBDRenderer, intrinsics
+from graff.sim.camera import CameraPose, RGBDRenderer, intrinsics, make_renderer
 from graff.sim.config import ConfigError, EnvConfig
 
 logger = logging.getLogger(__name__)
@@ -331,7 +331,7 @@ class GraspEnv(gym.Env):
             return None
         world = self._world
         if world.video_renderer is None:
-            world.video_renderer = mujoco.Renderer(world.model, *VIDEO_SIZE)
+            world.video_renderer = make_renderer(world.model, *VIDEO_SIZE)
         world.video_renderer.update_scene(world.data, camera=entities.THIRD_PERSON_CAMERA)
         return world.video_renderer.render()
 

@@ -1,0 +1,74 @@
+"""The scripted expert: it lifts a simple object, and ``graff expert run`` reports it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from graff.baselines.expert import ScriptedExpert
+from graff.cli import main
+from graff.evaluation.protocol import EvalConfig, run_episode
+from graff.objects.asset import ObjectAsset
+
+
+@pytest.fixture(scope="module")
+def block_folder(block: ObjectAsset, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The shared test block saved as an asset folder (the CLI takes object paths)."""
+    return block.save(tmp_path_factory.mktemp("objects") / "block")
+
+
+@pytest.mark.parametrize("yaw", [0.0, 90.0])
+def test_expert_lifts_a_block(block: ObjectAsset, yaw: float) -> None:
+    env = gym.make("graff/Grasp-v0", object=block)
+    expert = ScriptedExpert(env)
+    outcome = run_episode(env, expert, seed=0, yaw=yaw, config=EvalConfig(stability=False))
+    env.close()
+    assert expert.plan is not None and expert.plan.feasible
+    assert outcome.success, f"not held for the last 50 steps (held {outcome.held_steps})"
+    assert not outcome.unstable
+
+
+def test_plan_is_on_the_affordance_region(block: ObjectAsset) -> None:
+    env = gym.make("graff/Grasp-v0", object=block)
+    env.reset(seed=0, options={"yaw": 30.0})
+    expert = ScriptedExpert(env)
+    expert.reset()
+    points = env.unwrapped.affordance_points()
+    assert expert.plan is not None
+    nearest = np.linalg.norm(points - expert.plan.centre, axis=1).min()
+    assert nearest < 1e-9 or np.allclose(expert.plan.centre, points.mean(axis=0))
+    assert expert.plan.pregrasp[2] > expert.plan.grasp[2]
+    env.close()
+
+
+def test_act_before_reset_is_an_error(block: ObjectAsset) -> None:
+    env = gym.make("graff/Grasp-v0", object=block)
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="reset"):
+        ScriptedExpert(env).act()
+    env.close()
+
+
+def test_expert_run_json_matches_graff_evaluate(
+    block_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    common = ["--objects", str(block_folder), "--episodes", "1", "--json", "--no-progress"]
+    video = tmp_path / "videos"
+    assert main(["expert", "run", *common, "--video", str(video)]) == 0
+    ran = json.loads(capsys.readouterr().out)
+    assert main(["evaluate", "expert", *common]) == 0
+    evaluated = json.loads(capsys.readouterr().out)
+    assert ran == evaluated
+    row = ran["per_object"]["block"]
+    assert row["success"] == 1.0 and row["episodes"] == 1
+    assert (video / "block-0.mp4").stat().st_size > 0
+
+
+def test_expert_run_rejects_bad_counts(block_folder: Path) -> None:
+    args = ["expert", "run", "--objects", str(block_folder), "--no-progress"]
+    assert main([*args, "--episodes", "0"]) == 2
+    assert main([*args, "--video-episodes", "0", "--video", "v"]) == 2
