@@ -47,7 +47,8 @@ class QuickstartConfig:
     ``instance``: held-out instances of each category (harder, needs ~10 instances)."""
     affordance_preset: str = "cpu"
     affordance_epochs: int | None = 16
-    methods: tuple[str, ...] = ("graff", "com", "none")
+    methods: tuple[str, ...] = ("graff", "com", "none", "expert")
+    """Trained methods, plus the scripted expert as a reference (evaluated, not trained)."""
     policy_objects: tuple[str, ...] = SEEN
     novel_objects: tuple[str, ...] = NOVEL
     policy_preset: str = "cpu"
@@ -185,12 +186,18 @@ def _grid(config: QuickstartConfig, out: Path):
     )
 
 
+def _trained(config: QuickstartConfig) -> list[str]:
+    from graff.evaluation.experiment import METHODS
+
+    return [m for m in config.methods if METHODS[m] is not None]
+
+
 def _policies(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     from graff.evaluation.experiment import train_cell
 
     spec = _grid(config, out)
     write_json(out / "stage2" / "grid.json", asdict(spec))
-    runs = [train_cell(asdict(spec), m, config.seed, str(out / "stage2")) for m in config.methods]
+    runs = [train_cell(asdict(spec), m, config.seed, str(out / "stage2")) for m in _trained(config)]
     return {"runs": runs}
 
 
@@ -198,6 +205,7 @@ def _evaluate(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     from graff.evaluation.experiment import collect, eval_cell
 
     spec = _grid(config, out)
+    write_json(out / "stage2" / "grid.json", asdict(spec))  # what the report describes
     for method in config.methods:
         for objects in spec.eval_objects.values():
             for obj in objects:
@@ -271,13 +279,13 @@ STAGES: tuple[Stage, ...] = (
         "train GRAFF, CoM and No-Prior policies with PPO",
         _policies,
         lambda c: {
-            "methods": c.methods,
+            "methods": _trained(c),
             "objects": c.policy_objects,
             "steps": c.policy_steps,
             "preset": c.policy_preset,
             "obs": c.policy_obs,
         },
-        lambda c: len(c.methods) * c.policy_steps * SECONDS_PER["policy_step"],
+        lambda c: len(_trained(c)) * c.policy_steps * SECONDS_PER["policy_step"],
     ),
     Stage(
         "evaluate",
