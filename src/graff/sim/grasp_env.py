@@ -413,7 +413,8 @@ class GraspEnv(gym.Env):
         self._warnings_seen = self._warning_count()
         info = {**self._last_info, "unstable": True, "success": False}
         info.update(grabbed=False, lifted=False, reward_success=0.0)
-        return self._last_obs, 0.0, True, False, info
+        obs = {key: value.copy() for key, value in self._last_obs.items()}  # never shared
+        return obs, 0.0, True, False, info
 
     def _measure(self, track: bool) -> _State:
         """Everything the reward, observation and info need, computed once per step."""
