@@ -110,7 +110,7 @@ def render_pass_ms(env: gym.Env, repeats: int = 200) -> float:
     return 1000 * (time.perf_counter() - start) / repeats
 
 
-def env_benchmark(steps: int = 2000, object_name: str = "mug") -> dict[str, Any]:
+def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]:
     """The env against raw physics and against AdroitHandRelocate-v1 (see module docstring)."""
     import graff  # noqa: F401  (registers graff/Grasp-v0)
 
@@ -249,7 +249,7 @@ def format_training(r: dict[str, Any]) -> str:
 # ---------------------------------------------------------------------- CLI
 def run(
     which: tuple[str, ...] = BENCHMARKS,
-    steps: int = 2000,
+    steps: int = 3000,
     object_name: str = "mug",
     preset: str = "cpu",
 ) -> dict[str, Any]:
@@ -280,7 +280,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "alone (target: overhead <= 40 %). Ratios come from one run on one machine.",
     )
     parser.add_argument("--only", nargs="+", choices=BENCHMARKS, default=list(BENCHMARKS))
-    parser.add_argument("--steps", type=int, default=2000, help="env steps per rate (2000)")
+    parser.add_argument("--steps", type=int, default=3000, help="env steps per rate (3000)")
     parser.add_argument("--object", default="mug")
     parser.add_argument("--preset", default="cpu", help="PPO preset of the training benchmark")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
