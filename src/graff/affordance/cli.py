@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from graff.objects.cli import add_contactdb_option
+
 _OBJECTS_HELP = (
     "objects: built-in names (mug; mug-3 for one seed), contactdb:NAME, asset folders or mesh "
     "files, or the groups 'seen', 'novel' (built-in categories) and 'contactdb' (all found)"
@@ -52,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="train/val/test 80:10:10 by instance (default) or by sample, "
         "or everything in test (evaluation sets)",
     )
-    _add_contactdb_option(render)
+    add_contactdb_option(render)
     render.set_defaults(func=_render)
 
     train = actions.add_parser(
@@ -133,17 +135,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="seen train/val/test by instance (held-out shapes, default) or by sample "
         "(new views of the training objects; with --instances 1, the paper's protocol)",
     )
-    _add_contactdb_option(reproduce)
+    add_contactdb_option(reproduce)
     reproduce.set_defaults(func=_reproduce)
-
-
-def _add_contactdb_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--contactdb-root",
-        type=Path,
-        metavar="DIR",
-        help="ContactDB folder (default: $GRAFF_CONTACTDB or ../shared/contactdb)",
-    )
 
 
 def _render(args: argparse.Namespace) -> int:

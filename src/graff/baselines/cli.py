@@ -89,7 +89,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from graff.evaluation.cli import _print_table
+    from graff.evaluation.cli import print_table
     from graff.evaluation.protocol import EvalConfig, evaluate, policy_factory, write_results
 
     if args.video_episodes < 1:
@@ -115,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
         printable = {k: v for k, v in result.items() if k != "episodes"}
         print(json.dumps(printable, indent=2, default=str))
     else:
-        _print_table([result])
+        print_table([result])
     return 0
 
 

@@ -140,7 +140,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(printable, indent=2, default=str))
     else:
-        _print_table(results)
+        print_table(results)
     return 0
 
 
@@ -155,7 +155,8 @@ def _eval_options(trained: dict[str, Any], args: argparse.Namespace) -> dict[str
     return options
 
 
-def _print_table(results: list[dict[str, Any]]) -> None:
+def print_table(results: list[dict[str, Any]]) -> None:
+    """Print each result's per-object metrics and their mean as a text table."""
     for result in results:
         print(f"policy: {result['policy']}")
         if "grid" in result:

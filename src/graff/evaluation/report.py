@@ -212,8 +212,8 @@ def record_videos(
         policy = make_policy(env)
         for k, yaw in enumerate(evenly_spread_yaws(episodes, 20.0, 160.0)):
             stem = folder / "videos" / f"{method}-{obj}-{k}"
-            summary = record_episode(env, policy, stem.with_suffix(".mp4"), seed=k, yaw=yaw)
-            record_episode(env, policy, stem.with_suffix(".gif"), seed=k, yaw=yaw, every=4)
+            files = [stem.with_suffix(".mp4"), stem.with_suffix(".gif")]
+            summary = record_episode(env, policy, files, seed=k, yaw=yaw)
             outcome = "success" if summary["held_last_50"] else "failure"
             videos.append(
                 {

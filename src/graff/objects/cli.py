@@ -38,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="One row per built-in category (seed 0) and per ContactDB object found.",
     )
     listing.add_argument("--json", action="store_true", help="print a JSON list of summaries")
-    _add_contactdb_option(listing)
+    add_contactdb_option(listing)
     listing.set_defaults(func=_list)
 
     show = actions.add_parser(
@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     show.add_argument("name", help=_SPEC_HELP)
     show.add_argument("--out", required=True, type=Path, metavar="FILE.png", help="image to write")
-    _add_contactdb_option(show)
+    add_contactdb_option(show)
     show.set_defaults(func=_show)
 
     export = actions.add_parser(
@@ -58,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     export.add_argument("name", help=_SPEC_HELP)
     export.add_argument("dir", type=Path, help="folder to write (created)")
-    _add_contactdb_option(export)
+    add_contactdb_option(export)
     export.set_defaults(func=_export)
 
     mesh = actions.add_parser(
@@ -81,17 +81,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     mesh.set_defaults(func=_import)
 
 
-def _add_contactdb_option(parser: argparse.ArgumentParser) -> None:
+def add_contactdb_option(parser: argparse.ArgumentParser) -> None:
+    """The ContactDB folder option, the same in every command that resolves objects."""
     parser.add_argument(
+        "--contactdb-root",
         "--contactdb",
+        dest="contactdb_root",
         type=Path,
-        metavar="ROOT",
+        metavar="DIR",
         help="ContactDB folder (default: $GRAFF_CONTACTDB or ../shared/contactdb)",
     )
 
 
 def _list(args: argparse.Namespace) -> int:
-    rows = list_objects(args.contactdb)
+    rows = list_objects(args.contactdb_root)
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -107,13 +110,13 @@ def _list(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     from graff.objects.render import render_asset  # imports matplotlib: only when drawing
 
-    asset = resolve_object(args.name, contactdb_root=args.contactdb)
+    asset = resolve_object(args.name, contactdb_root=args.contactdb_root)
     print(render_asset(asset, args.out, title=asset.name))
     return 0
 
 
 def _export(args: argparse.Namespace) -> int:
-    asset = resolve_object(args.name, contactdb_root=args.contactdb)
+    asset = resolve_object(args.name, contactdb_root=args.contactdb_root)
     print(asset.save(args.dir))
     return 0
 

@@ -52,12 +52,18 @@ def save_video(frames: Sequence[np.ndarray], path: str | Path, fps: int) -> Path
 def record_episode(
     env: gym.Env,
     policy: Policy,
-    path: str | Path,
+    path: str | Path | Sequence[str | Path],
     seed: int = 0,
     yaw: float | None = None,
     every: int = 2,
 ) -> dict[str, Any]:
-    """Run one episode with ``policy``, save every ``every``-th frame, and summarise it."""
+    """Run one episode with ``policy``, save every ``every``-th frame, and summarise it.
+
+    ``path`` may name several files (say an MP4 and a GIF): the episode runs once and each
+    file gets the same frames; GIFs keep every second one (half the frame rate, a quarter
+    of the size).
+    """
+    paths = [Path(path)] if isinstance(path, str | Path) else [Path(p) for p in path]
     if env.render_mode != "rgb_array":
         raise ValueError("record_episode needs an env made with render_mode='rgb_array'")
     obs, info = env.reset(seed=seed, options=None if yaw is None else {"yaw": yaw})
@@ -73,10 +79,14 @@ def record_episode(
         done = terminated or truncated
         if steps % every == 0 or done:
             frames.append(env.render())
-    fps = max(1, round(1 / (env.unwrapped.dt * every)))
-    save_video(frames, path, fps=fps)
+    fps = 1 / (env.unwrapped.dt * every)
+    for target in paths:
+        gif = target.suffix.lower() == ".gif"
+        save_video(
+            frames[::2] if gif else frames, target, fps=max(1, round(fps / (2 if gif else 1)))
+        )
     return {
-        "video": str(path),
+        "video": str(paths[0]),
         "object": info["object"],
         "steps": steps,
         "return": total_reward,
