@@ -9,7 +9,8 @@ Two benchmarks, each with its anchors:
   per step at most one RGB-D render pass + 1 ms.
 * ``training``: env steps/s during PPO (graff's training path: same vectorised envs,
   normaliser, network and torch threads) against the vectorised envs alone with the same
-  workers. Target: learning overhead ``1 - training / env`` at most 40 %.
+  workers, alternating one update's worth of steps at a time. Target: learning overhead
+  ``1 - training / env`` at most 40 %.
 
 Absolute rates depend on the machine and on whatever else runs on it; the ratios are what
 to compare. ``benchmarks/`` holds thin scripts calling this module.
@@ -189,9 +190,13 @@ def training_benchmark(
     preset: str = "cpu",
     obs: tuple[str, ...] = STATE_OBS,
     object_name: str = "mug",
-    updates: int = 2,
+    updates: int = 4,
 ) -> dict[str, Any]:
-    """Env steps/s inside PPO against the vectorised envs alone, same workers."""
+    """Env steps/s inside PPO against the vectorised envs alone, same workers.
+
+    The two alternate, one PPO update's worth of steps at a time, so that load on the
+    machine hits both alike (each has its own vectorised envs; the idle one's workers wait).
+    """
     import torch
     from stable_baselines3 import PPO
 
@@ -200,35 +205,44 @@ def training_benchmark(
 
     config = TrainConfig.from_preset(preset, objects=(object_name,), obs=tuple(obs))
     per_update = config.ppo.n_steps * config.ppo.n_envs
-
-    venv = make_vec_env(config)
-    venv.reset()
+    alone = make_vec_env(config)
+    alone.reset()
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (64, venv.num_envs, venv.action_space.shape[0]))
-    for i in range(20):
-        venv.step(actions[i % 64].astype(np.float32))
-    start = time.perf_counter()
-    rounds = per_update // venv.num_envs
-    for i in range(rounds):
-        venv.step(actions[i % 64].astype(np.float32))
-    env_rate_ = rounds * venv.num_envs / (time.perf_counter() - start)
-    venv.close()
-
-    venv = normalize_observations(make_vec_env(config), config)
-    with tempfile.TemporaryDirectory():
-        torch.set_num_threads(config.ppo.torch_threads)
-        model = PPO("MultiInputPolicy", venv, **ppo_kwargs(config, run=None))
-        model.learn(per_update)  # warm-up update
-        start = time.perf_counter()
-        model.learn(per_update * updates, reset_num_timesteps=False)
-        train_rate = per_update * updates / (time.perf_counter() - start)
-    venv.close()
+    actions = rng.uniform(-1, 1, (64, alone.num_envs, alone.action_space.shape[0]))
+    actions = actions.astype(np.float32)
+    torch.set_num_threads(config.ppo.torch_threads)
+    model = PPO(
+        "MultiInputPolicy",
+        normalize_observations(make_vec_env(config), config),
+        **ppo_kwargs(config, run=None),
+    )
+    elapsed = {"env": 0.0, "training": 0.0}
+    try:
+        with tempfile.TemporaryDirectory():
+            model.learn(per_update)  # warm-up update
+            for i in range(20):
+                alone.step(actions[i % 64])
+            for _ in range(updates):
+                start = time.perf_counter()
+                for i in range(per_update // alone.num_envs):
+                    alone.step(actions[i % 64])
+                elapsed["env"] += time.perf_counter() - start
+                start = time.perf_counter()
+                model.learn(per_update, reset_num_timesteps=False)
+                elapsed["training"] += time.perf_counter() - start
+    finally:
+        alone.close()
+        model.get_env().close()
+    env_rate_ = updates * (per_update // alone.num_envs) * alone.num_envs / elapsed["env"]
+    train_rate = updates * per_update / elapsed["training"]
     return {
         "preset": preset,
         "obs": list(obs),
         "object": object_name,
-        "workers": config.ppo.n_envs,
+        "envs": config.ppo.n_envs,
+        "workers": config.ppo.workers,
         "torch_threads": torch.get_num_threads(),
+        "updates": updates,
         "env_steps_per_s": env_rate_,
         "training_steps_per_s": train_rate,
         "learning_overhead": 1 - train_rate / env_rate_,
@@ -238,7 +252,8 @@ def training_benchmark(
 def format_training(r: dict[str, Any]) -> str:
     return "\n".join(
         [
-            f"workers: {r['workers']}, obs: {' '.join(r['obs'])}, preset: {r['preset']}",
+            f"envs: {r['envs']} over {r['workers']} workers, obs: {' '.join(r['obs'])}, "
+            f"preset: {r['preset']}",
             f"vectorised env alone : {r['env_steps_per_s']:8.0f} steps/s",
             f"PPO training         : {r['training_steps_per_s']:8.0f} steps/s",
             f"learning overhead    : {100 * r['learning_overhead']:5.1f} %  (target <= 40 %)",

@@ -85,20 +85,39 @@ def test_round_trip_is_lossless(tmp_path):
     np.testing.assert_array_equal(obs["proprio"][7:], written[2].observations["proprio"][:-1])
 
 
-def test_recorded_episode_is_a_success_and_replays_exactly(recorded):
-    demos = load_demos(recorded)
-    assert demos.attrs["expert"]["cup"]["successes"] == 1
-    (episode,) = demos.episodes
-    assert len(episode) == 200 and episode.success[-50:].all()
-    assert demos.observation_shapes == {"proprio": (60,), "distances": (600,)}
+def _assert_replays_exactly(episode: DemoEpisode) -> None:
     env = gym.make(graff.ENV_ID, **episode.env_options)
     obs, _ = env.reset(seed=episode.seed, options={"yaw": episode.yaw})
-    for t, action in enumerate(episode.actions):
+    for t, action in enumerate(episode.replay_actions):
         for key, value in obs.items():
             np.testing.assert_array_equal(value, episode.observations[key][t])
         obs, reward, *_ = env.step(action)
         assert reward == episode.rewards[t]
     env.close()
+
+
+def test_recorded_episode_is_a_success_and_replays_exactly(recorded):
+    demos = load_demos(recorded)
+    assert demos.attrs["expert"]["cup"]["successes"] == 1
+    (episode,) = demos.episodes
+    assert len(episode) == 200 and episode.success[-50:].all()
+    assert episode.executed_actions is None and demos.attrs["action_noise"] == 0
+    assert demos.observation_shapes == {"proprio": (60,), "distances": (600,)}
+    _assert_replays_exactly(episode)
+
+
+def test_noisy_recording_labels_with_the_experts_actions(tmp_path, capsys):
+    out = tmp_path / "noisy.h5"
+    args = ["demos", "record", "--objects", "cup", "--per-object", "1", "--out", str(out)]
+    assert main([*args, "--action-noise", "0.05"]) == 0
+    demos = load_demos(out)
+    (episode,) = demos.episodes
+    assert demos.attrs["action_noise"] == 0.05 and episode.success[-50:].all()
+    noise = episode.executed_actions - episode.actions
+    assert 0.03 < noise.std() < 0.06  # clipping at the action bounds trims it a little
+    _assert_replays_exactly(episode)  # the executed actions, not the labels, replay it
+    assert main([*args, "--action-noise", "-1"]) == 2
+    assert "action_noise must be in [0, 1], got -1.0" in capsys.readouterr().err
 
 
 def test_writing_no_episodes_fails_and_leaves_no_file(tmp_path):

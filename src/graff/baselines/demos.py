@@ -13,12 +13,20 @@ File layout (format ``graff-demos``, version :data:`FORMAT_VERSION`)::
                            env_options (JSON: the gym.make options), graff_version
         obs/<key>          (T + 1, ...) every observation stream, row t is the observation
                            before action t; the last row is the final observation
-        actions            (T, 30) float32 actions in [-1, 1]
+        actions            (T, 30) float32 actions in [-1, 1]: the expert's (the labels)
+        executed_actions   (T, 30) float32, only in noisy recordings: what the env received
         rewards            (T,) float64
         success            (T,) bool, the per-step info["success"]
 
 ``env.reset(seed=seed, options={"yaw": yaw})`` on ``gym.make("graff/Grasp-v0",
-**env_options)`` followed by the stored actions replays an episode exactly.
+**env_options)`` followed by the executed actions (``executed_actions`` where present,
+else ``actions``) replays an episode exactly.
+
+**Noisy recording** (``action_noise > 0``, DART: Laskey et al., CoRL 2017): the env executes
+the expert's action plus Gaussian noise, while the expert's own action is stored as the
+label. The demos then visit states a little off the expert's path, labelled with how the
+expert corrects from them, so a cloned policy (and DAPG's exploration around it) does not
+fall off the demonstrated path at the first perturbation.
 """
 
 from __future__ import annotations
@@ -66,11 +74,20 @@ class DemoEpisode:
     observations: dict[str, np.ndarray]
     """Per stream, (T + 1, ...): row t is the observation the action at t answered."""
     actions: np.ndarray
+    """(T, A) the expert's actions: the labels for behaviour cloning."""
     rewards: np.ndarray
     success: np.ndarray
+    executed_actions: np.ndarray | None = None
+    """(T, A) the actions the env executed, when they differ from ``actions`` (noisy
+    recording); None otherwise."""
 
     def __len__(self) -> int:
         return len(self.actions)
+
+    @property
+    def replay_actions(self) -> np.ndarray:
+        """The actions that replay this episode exactly."""
+        return self.actions if self.executed_actions is None else self.executed_actions
 
 
 @dataclass
@@ -211,8 +228,9 @@ def _write_episode(group: h5py.Group, episode: DemoEpisode) -> None:
     )
     for key, value in episode.observations.items():
         group.create_dataset(f"obs/{key}", data=value, compression="gzip")
-    for name in ("actions", "rewards", "success"):
-        group.create_dataset(name, data=getattr(episode, name), compression="gzip")
+    for name in ("actions", "rewards", "success", "executed_actions"):
+        if getattr(episode, name) is not None:
+            group.create_dataset(name, data=getattr(episode, name), compression="gzip")
 
 
 def load_demos(path: str | Path) -> Demos:
@@ -256,10 +274,16 @@ def load_demos(path: str | Path) -> Demos:
             raise ValueError(f"{path}: episode {index} has other observation or action shapes")
         steps = len(episode)
         lengths = {len(v) for v in episode.observations.values()}
-        if lengths != {steps + 1} or len(episode.rewards) != steps or len(episode.success) != steps:
+        executed = episode.replay_actions.shape
+        if (
+            lengths != {steps + 1}
+            or len(episode.rewards) != steps
+            or len(episode.success) != steps
+            or executed != episode.actions.shape
+        ):
             raise ValueError(
                 f"{path}: episode {index} is corrupt: {steps} actions need {steps + 1} "
-                f"observations and {steps} rewards and success flags"
+                f"observations and {steps} rewards, success flags and executed actions"
             )
     return demos
 
@@ -275,6 +299,7 @@ def _read_episode(group: h5py.Group) -> DemoEpisode:
         actions=group["actions"][()],
         rewards=group["rewards"][()],
         success=group["success"][()],
+        executed_actions=group["executed_actions"][()] if "executed_actions" in group else None,
     )
 
 
@@ -288,6 +313,7 @@ def record_demos(
     prior: str = "graff",
     env: Mapping[str, Any] | None = None,
     max_attempts: int | None = None,
+    action_noise: float = 0.0,
 ) -> dict[str, ObjectRecord]:
     """Record ``per_object`` successful expert episodes per object into the HDF5 file ``out``.
 
@@ -304,6 +330,8 @@ def record_demos(
         prior: the env's prior (sets the ``distances`` stream and the reward).
         env: further ``gym.make`` options, e.g. ``{"noise": "paper"}``.
         max_attempts: attempts per object at most.
+        action_noise: std of the Gaussian noise added to the executed actions (noisy
+            recording, see the module docstring); 0 records the expert as it acts.
 
     Returns:
         Per object, the attempts made and successes kept (also stored in the file's
@@ -311,6 +339,8 @@ def record_demos(
     """
     if per_object < 1:
         raise ValueError(f"per_object must be >= 1, got {per_object}")
+    if not 0 <= action_noise <= 1:
+        raise ValueError(f"action_noise must be in [0, 1], got {action_noise}")
     max_attempts = max_attempts or ATTEMPTS_PER_DEMO * per_object
     records: dict[str, dict[str, float]] = {}
 
@@ -324,7 +354,9 @@ def record_demos(
             while kept < per_object and attempts < max_attempts:
                 attempts += 1
                 episode_seed, yaw = int(rng.integers(2**31)), float(rng.uniform(*YAW_RANGE_DEG))
-                episode = _demonstrate(environment, expert, episode_seed, yaw, options)
+                episode = _demonstrate(
+                    environment, expert, episode_seed, yaw, options, action_noise
+                )
                 if grasp_success(episode.success, HOLD_STEPS):
                     kept += 1
                     yield episode
@@ -341,23 +373,32 @@ def record_demos(
                 100 * record.success_rate,
             )
 
-    write_demos(out, successes(), attrs={"expert": records})
+    write_demos(out, successes(), attrs={"expert": records, "action_noise": action_noise})
     return {
         name: ObjectRecord(int(r["attempts"]), int(r["successes"])) for name, r in records.items()
     }
 
 
 def _demonstrate(
-    env: gym.Env, expert: ScriptedExpert, seed: int, yaw: float, options: dict[str, Any]
+    env: gym.Env,
+    expert: ScriptedExpert,
+    seed: int,
+    yaw: float,
+    options: dict[str, Any],
+    action_noise: float = 0.0,
 ) -> DemoEpisode:
     """One expert episode with everything :class:`DemoEpisode` stores."""
     obs, info = env.reset(seed=seed, options={"yaw": yaw})
     expert.reset()
-    observations, actions, rewards, success = [obs], [], [], []
+    noise = np.random.default_rng(seed)
+    observations, actions, executed, rewards, success = [obs], [], [], [], []
     done = False
     while not done:
         action = expert.act(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
+        if action_noise > 0:
+            perturbed = action + noise.normal(0.0, action_noise, action.shape)
+            executed.append(np.clip(perturbed, -1.0, 1.0).astype(np.float32))
+        obs, reward, terminated, truncated, info = env.step(executed[-1] if executed else action)
         observations.append(obs)
         actions.append(action)
         rewards.append(reward)
@@ -372,4 +413,5 @@ def _demonstrate(
         actions=np.asarray(actions, dtype=np.float32),
         rewards=np.asarray(rewards, dtype=np.float64),
         success=np.asarray(success, dtype=bool),
+        executed_actions=np.asarray(executed, dtype=np.float32) if executed else None,
     )

@@ -34,6 +34,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--prior", choices=PRIORS, default="graff", help="the env's prior")
     parser.add_argument("--max-attempts", type=int, help="tries per object (4 x --per-object)")
     parser.add_argument("--noise", action="store_true", help="record with the paper's noise")
+    parser.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="noisy recording (DART): executed actions get Gaussian noise of this std, the "
+        "stored labels stay the expert's (default 0)",
+    )
     parser.set_defaults(func=_record)
 
 
@@ -49,6 +57,7 @@ def _record(args: argparse.Namespace) -> int:
         prior=args.prior,
         env={"noise": "paper"} if args.noise else None,
         max_attempts=args.max_attempts,
+        action_noise=args.action_noise,
     )
     for name, record in records.items():
         print(

@@ -8,6 +8,7 @@ Priors and the paper's ablations are configurations of one learner: each
 
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -38,6 +39,9 @@ class PPOConfig:
     vf_coef: float = 0.5
     clip_range: float = 0.2
     n_envs: int = 16
+    n_workers: int | None = None
+    """Worker processes the envs are spread over (None: one per CPU core, at most one per
+    env). The grouping changes speed only, never results: each env keeps its own seed."""
     n_steps: int = 2000
     """Steps per env per update."""
     n_minibatches: int = 20
@@ -52,6 +56,19 @@ class PPOConfig:
     count changes floating-point summation order) and, on a few-core machine, keeps the
     learner's spinning threads off the cores the env workers need: measured on 2 busy cores,
     a PPO update took 34 s with 2 threads and 3.8 s with 1."""
+
+    def __post_init__(self) -> None:
+        if self.n_workers is not None and not 1 <= self.n_workers <= self.n_envs:
+            raise TrainConfigError(
+                f"n_workers must be between 1 and n_envs={self.n_envs}, got {self.n_workers}"
+            )
+
+    @property
+    def workers(self) -> int:
+        """The number of worker processes (``n_workers``, or one per core up to ``n_envs``)."""
+        if self.n_workers is not None:
+            return self.n_workers
+        return min(self.n_envs, os.cpu_count() or 1)
 
     @property
     def batch_size(self) -> int:
@@ -72,11 +89,13 @@ PRESETS: dict[str, PPOConfig] = {
         checkpoint_every=128,
         device="cpu",
     ),
-    # Sized for a 2-core CPU: minutes for ~10^5 steps with state observations.
+    # Sized for a 2-core CPU: minutes for ~10^5 steps with state observations. The paper's
+    # 16 envs, shared by the worker processes, so the policy acts on batches of 16: with
+    # 2 envs its forward pass and bookkeeping cost about as much as the env step itself.
     "cpu": PPOConfig(
         learning_rate=3e-4,
-        n_envs=2,
-        n_steps=1024,
+        n_envs=16,
+        n_steps=128,
         n_minibatches=8,
         n_epochs=4,
         total_steps=200_000,

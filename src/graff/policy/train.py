@@ -33,12 +33,13 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from graff.io import atomic_write, read_json, write_json
 from graff.io import versions as package_versions
 from graff.policy.config import TrainConfig, env_options
 from graff.policy.network import POLICY_KWARGS
+from graff.policy.vec_env import WorkerPoolVecEnv
 
 logger = logging.getLogger(__name__)
 
@@ -106,12 +107,13 @@ def make_env_fn(options: dict[str, Any], rank: int, seed: int):
 
 
 def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | None = None) -> VecEnv:
-    """The vectorised training envs (subprocesses when more than one)."""
+    """The vectorised training envs, over ``config.ppo.workers`` processes (none when one)."""
     n_envs = n_envs or config.ppo.n_envs
+    workers = min(config.ppo.workers, n_envs)
     seed = config.seed if seed is None else seed
     options = env_options(config)
     fns = [make_env_fn(options, rank, seed) for rank in range(n_envs)]
-    return SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+    return WorkerPoolVecEnv(fns, workers) if workers > 1 else DummyVecEnv(fns)
 
 
 def normalize_observations(venv: VecEnv, config: TrainConfig) -> VecNormalize:

@@ -1,0 +1,222 @@
+"""A vectorised env with several envs per worker process.
+
+SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` runs one env per process,
+so on a machine with few cores the policy sees a batch of only a few observations per step.
+Its forward pass over the paper's network costs about as much for 2 observations as for 16
+(it reads the same weights), and the per-step bookkeeping in the learner (normaliser,
+rollout buffer, distributions) is paid per batch too. :class:`WorkerPoolVecEnv` spreads
+``n_envs`` envs over ``n_workers`` processes; each worker steps its share with SB3's own
+:class:`~stable_baselines3.common.vec_env.DummyVecEnv` (auto-reset, ``terminal_observation``
+and ``TimeLimit.truncated`` as usual), so the vectorised semantics are SB3's.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import traceback
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import (
+    CloudpickleWrapper,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+
+class WorkerError(RuntimeError):
+    """An env raised inside a worker process; the message carries its traceback."""
+
+
+def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> None:
+    parent_remote.close()
+    envs = DummyVecEnv(env_fns.var)
+    handlers: dict[str, Callable[[Any], Any]] = {
+        "step": lambda actions: (*envs.step(actions), envs.reset_infos),
+        "reset": lambda seeds_options: _reset(envs, *seeds_options),
+        "spaces": lambda _: (envs.observation_space, envs.action_space),
+        "get_attr": lambda args: envs.get_attr(*args),
+        "has_attr": lambda name: envs.has_attr(name),
+        "set_attr": lambda args: envs.set_attr(*args),
+        "env_method": lambda args: envs.env_method(args[0], *args[1], indices=args[3], **args[2]),
+        "is_wrapped": lambda args: envs.env_is_wrapped(*args),
+        "render": lambda _: envs.get_images(),
+    }
+    while True:
+        try:
+            command, data = remote.recv()
+        except (EOFError, KeyboardInterrupt):
+            break
+        if command == "close":
+            envs.close()
+            remote.close()
+            break
+        try:
+            remote.send(("ok", handlers[command](data)))
+        except Exception:  # sent to the main process, which raises it there
+            remote.send(("error", traceback.format_exc()))
+
+
+def _reset(envs: DummyVecEnv, seeds: list[int | None], options: list[dict]) -> tuple:
+    for index, seed in enumerate(seeds):
+        envs._seeds[index] = seed
+    for index, option in enumerate(options):
+        envs._options[index] = option
+    return envs.reset(), envs.reset_infos
+
+
+class WorkerPoolVecEnv(VecEnv):
+    """``len(env_fns)`` envs in ``n_workers`` subprocesses (contiguous shares, as even as
+    possible). Env ``i`` lives in worker ``i * n_workers // n_envs``.
+
+    Args:
+        env_fns: constructors of the envs (picklable with cloudpickle).
+        n_workers: worker processes, between 1 and ``len(env_fns)``.
+        start_method: multiprocessing start method (default: forkserver where available,
+            as for SB3's SubprocVecEnv).
+    """
+
+    def __init__(
+        self,
+        env_fns: Sequence[Callable[[], gym.Env]],
+        n_workers: int,
+        start_method: str | None = None,
+    ) -> None:
+        n_envs = len(env_fns)
+        if not 1 <= n_workers <= n_envs:
+            raise ValueError(f"n_workers must be between 1 and n_envs={n_envs}, got {n_workers}")
+        if start_method is None:
+            forkserver = "forkserver" in mp.get_all_start_methods()
+            start_method = "forkserver" if forkserver else "spawn"
+        context = mp.get_context(start_method)
+        bounds = [worker * n_envs // n_workers for worker in range(n_workers + 1)]
+        self._shares = [range(bounds[w], bounds[w + 1]) for w in range(n_workers)]
+        self.remotes, self.processes = [], []
+        for share in self._shares:
+            remote, work_remote = context.Pipe()
+            fns = CloudpickleWrapper([env_fns[i] for i in share])
+            process = context.Process(target=_worker, args=(work_remote, remote, fns), daemon=True)
+            process.start()
+            work_remote.close()
+            self.remotes.append(remote)
+            self.processes.append(process)
+        self.waiting, self.closed = False, False
+        self.remotes[0].send(("spaces", None))
+        observation_space, action_space = self._receive(self.remotes[0])
+        super().__init__(n_envs, observation_space, action_space)
+
+    # ------------------------------------------------------------------ stepping
+    def step_async(self, actions: np.ndarray) -> None:
+        for remote, share in zip(self.remotes, self._shares, strict=True):
+            remote.send(("step", actions[share.start : share.stop]))
+        self.waiting = True
+
+    def step_wait(self) -> VecEnvStepReturn:
+        try:
+            results = self._receive_all(self.remotes)
+        finally:
+            self.waiting = False
+        obs, rewards, dones, infos, reset_infos = zip(*results, strict=True)
+        self.reset_infos = [info for share in reset_infos for info in share]
+        return (
+            _concatenate(obs),
+            np.concatenate(rewards),
+            np.concatenate(dones),
+            [info for share in infos for info in share],
+        )
+
+    def reset(self) -> VecEnvObs:
+        for remote, share in zip(self.remotes, self._shares, strict=True):
+            seeds = [self._seeds[i] for i in share]
+            options = [self._options[i] for i in share]
+            remote.send(("reset", (seeds, options)))
+        results = self._receive_all(self.remotes)
+        obs, reset_infos = zip(*results, strict=True)
+        self.reset_infos = [info for share in reset_infos for info in share]
+        self._reset_seeds()
+        self._reset_options()
+        return _concatenate(obs)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        if self.waiting:
+            for remote in self.remotes:
+                remote.recv()
+        for remote in self.remotes:
+            remote.send(("close", None))
+        for process in self.processes:
+            process.join()
+        for remote in self.remotes:
+            remote.close()
+        self.closed = True
+
+    # ------------------------------------------------------------- env access
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        for remote in self.remotes:
+            remote.send(("render", None))
+        return [image for share in self._receive_all(self.remotes) for image in share]
+
+    def has_attr(self, attr_name: str) -> bool:
+        self.remotes[0].send(("has_attr", attr_name))
+        return bool(self._receive(self.remotes[0]))
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return self._gather("get_attr", lambda local: (attr_name, local), indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        self._gather("set_attr", lambda local: (attr_name, value, local), indices)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        return self._gather(
+            "env_method", lambda local: (method_name, method_args, method_kwargs, local), indices
+        )
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return self._gather("is_wrapped", lambda local: (wrapper_class, local), indices)
+
+    # ---------------------------------------------------------------- helpers
+    def _gather(
+        self, command: str, payload: Callable[[Any], Any], indices: VecEnvIndices = None
+    ) -> list[Any]:
+        """Send ``command`` to the workers holding ``indices``; their answers, in env order."""
+        wanted = set(self._get_indices(indices))
+        asked = []
+        for remote, share in zip(self.remotes, self._shares, strict=True):
+            local = [i - share.start for i in share if i in wanted]
+            if local:
+                remote.send((command, payload(local)))
+                asked.append(remote)
+        return [answer for share in self._receive_all(asked) for answer in share or []]
+
+    @staticmethod
+    def _receive(remote: Any) -> Any:
+        return WorkerPoolVecEnv._receive_all([remote])[0]
+
+    @staticmethod
+    def _receive_all(remotes: Sequence[Any]) -> list[Any]:
+        """Every worker's answer (all are read, so none is left in a pipe), or the error."""
+        answers = [remote.recv() for remote in remotes]
+        for status, value in answers:
+            if status == "error":
+                raise WorkerError(f"an env failed in a worker process:\n{value}")
+        return [value for _, value in answers]
+
+
+def _concatenate(parts: Sequence[VecEnvObs]) -> VecEnvObs:
+    """Stack the workers' batched observations along the env axis."""
+    if isinstance(parts[0], dict):
+        return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+    return np.concatenate(parts)

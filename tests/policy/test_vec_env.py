@@ -1,0 +1,116 @@
+"""WorkerPoolVecEnv: several envs per worker process, with SB3's vectorised semantics."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from graff.policy.config import PPOConfig, TrainConfigError
+from graff.policy.vec_env import WorkerError, WorkerPoolVecEnv
+
+
+class Counter(gym.Env):
+    """Observation: [env id, step]; ends after ``3 + id`` steps; reward = action."""
+
+    observation_space = gym.spaces.Dict(
+        {"state": gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)}
+    )
+    action_space = gym.spaces.Box(-10.0, 10.0, (1,), np.float64)
+
+    def __init__(self, env_id: int) -> None:
+        self.env_id, self.t, self.label = env_id, 0, f"env{env_id}"
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return {"state": np.array([self.env_id, self.t], dtype=np.float64)}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        if action[0] < -5:
+            raise ValueError("the action is far too small")
+        self.t += 1
+        return self._obs(), float(action[0]), self.t >= 3 + self.env_id, False, {"t": self.t}
+
+    def scaled(self, factor: float) -> float:
+        return factor * self.env_id
+
+
+def _fns(n: int):
+    return [lambda i=i: Counter(i) for i in range(n)]
+
+
+@pytest.fixture
+def pool():
+    envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork")
+    yield envs
+    envs.close()
+
+
+def test_matches_dummy_vec_env_step_for_step(pool):
+    reference = DummyVecEnv(_fns(5))
+    assert np.array_equal(pool.reset()["state"], reference.reset()["state"])
+    for step in range(8):
+        actions = np.arange(5, dtype=np.float64)[:, None] + step
+        obs, rewards, dones, infos = pool.step(actions)
+        ref_obs, ref_rewards, ref_dones, ref_infos = reference.step(actions)
+        assert np.array_equal(obs["state"], ref_obs["state"])
+        assert np.array_equal(rewards, ref_rewards) and np.array_equal(dones, ref_dones)
+        for info, ref_info in zip(infos, ref_infos, strict=True):
+            assert info["t"] == ref_info["t"]
+            if "terminal_observation" in ref_info:  # auto-reset keeps the final observation
+                assert np.array_equal(
+                    info["terminal_observation"]["state"], ref_info["terminal_observation"]["state"]
+                )
+    assert dones.dtype == bool and len(infos) == 5
+
+
+def test_env_access_maps_indices_to_workers(pool):
+    assert pool.get_attr("label") == [f"env{i}" for i in range(5)]
+    assert pool.get_attr("label", indices=[1, 4]) == ["env1", "env4"]
+    assert pool.env_method("scaled", 2.0, indices=[0, 3]) == [0.0, 6.0]
+    pool.set_attr("label", "x", indices=[2])
+    assert pool.get_attr("label") == ["env0", "env1", "x", "env3", "env4"]
+    assert pool.env_is_wrapped(gym.Wrapper) == [False] * 5
+    assert pool.has_attr("scaled") and not pool.has_attr("missing")
+
+
+def test_an_env_error_reaches_the_caller_with_its_traceback(pool):
+    pool.reset()
+    actions = np.zeros((5, 1))
+    actions[3] = -6.0
+    with pytest.raises(WorkerError, match="the action is far too small"):
+        pool.step(actions)
+
+
+def test_worker_count_is_checked():
+    with pytest.raises(ValueError, match="n_workers must be between 1 and n_envs=2"):
+        WorkerPoolVecEnv(_fns(2), n_workers=3)
+    with pytest.raises(TrainConfigError, match="n_workers must be between 1 and n_envs=4"):
+        PPOConfig(n_envs=4, n_workers=0)
+    assert PPOConfig(n_envs=4, n_workers=3).workers == 3
+    assert 1 <= PPOConfig(n_envs=4).workers <= 4
+
+
+def test_grouping_envs_into_workers_changes_no_result():
+    from graff.policy.config import TrainConfig
+    from graff.policy.train import make_vec_env
+
+    actions = np.random.default_rng(0).uniform(-1, 1, (12, 3, 30)).astype(np.float32)
+    runs = []
+    for workers in (1, 2):
+        config = TrainConfig.from_preset(
+            "smoke", obs=("proprio", "distances"), ppo_n_envs=3, ppo_n_workers=workers
+        )
+        venv = make_vec_env(config)
+        observations = [venv.reset()]
+        observations += [venv.step(step_actions)[0] for step_actions in actions]
+        venv.close()
+        runs.append(observations)
+    for grouped, alone in zip(*runs, strict=True):
+        for key in alone:
+            np.testing.assert_array_equal(grouped[key], alone[key])
