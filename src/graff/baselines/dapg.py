@@ -11,7 +11,12 @@ any other method. One run is one policy, usually for one object.
    demo actions under the policy's Gaussian (this fits the mean and the std). Every demo
    batch, here and in the demo term below, gets Gaussian noise on its normalised
    observations (``obs_noise``): 25 clean demonstrations alone give a policy that drifts
-   off them within tens of steps.
+   off them within tens of steps. Demos recorded with action noise (DART, ``graff demos
+   record --action-noise 0.03``) need less observation noise and give a cloned policy whose
+   own Gaussian samples still succeed, which the RL phase needs: measured on the cup, BC
+   on plain demos with noise 0.3 succeeded in 30 % of 10 episodes acting with its mean and in
+   none sampling from its Gaussian (std 0.14); on DART demos with noise 0.1 and 200 epochs,
+   40 % and 60 % (std 0.02), and DAPG then reached 51 % against BC's 40 % (100 episodes).
 3. **Fine-tuning** (:class:`DAPG`): DAPG used natural policy gradient; here it is PPO whose
    loss gets, per minibatch, the demo term ``w_k * NLL_demo`` with
    ``NLL_demo = -mean log pi(a_demo | s_demo)`` over a minibatch of demo pairs and
@@ -50,7 +55,7 @@ from graff.policy.train import learn, make_vec_env, normalize_observations, ppo_
 
 DemoBatch = tuple[dict[str, np.ndarray], np.ndarray]
 """Normalised observations (per stream, (B, ...)) and actions (B, A)."""
-DEMO_OBS_NOISE = 0.3
+DEMO_OBS_NOISE = 0.1
 """Default noise on the normalised demo observations (:class:`DemoData`)."""
 
 
@@ -64,7 +69,7 @@ class BCConfig:
         learning_rate: Adam's learning rate.
     """
 
-    epochs: int = 100
+    epochs: int = 200
     batch_size: int = 256
     learning_rate: float = 1e-3
 

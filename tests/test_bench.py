@@ -1,0 +1,21 @@
+"""graff bench: the training benchmark runs graff's training path and reports its ratio."""
+
+from __future__ import annotations
+
+import pytest
+
+from graff.bench import format_training, run, training_benchmark
+
+
+def test_training_benchmark_compares_ppo_with_the_same_envs_alone():
+    result = training_benchmark(preset="smoke", updates=1)
+    assert result["envs"] == 2 and 1 <= result["workers"] <= 2
+    assert result["env_steps_per_s"] > 0 and result["training_steps_per_s"] > 0
+    ratio = result["training_steps_per_s"] / result["env_steps_per_s"]
+    assert result["learning_overhead"] == pytest.approx(1 - ratio)
+    assert "learning overhead" in format_training(result)
+
+
+def test_unknown_benchmarks_are_refused():
+    with pytest.raises(ValueError, match=r"unknown benchmark\(s\) \['gpu'\]"):
+        run(("gpu",))
