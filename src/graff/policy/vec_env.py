@@ -70,8 +70,8 @@ def _reset(envs: DummyVecEnv, seeds: list[int | None], options: list[dict]) -> t
 
 
 class WorkerPoolVecEnv(VecEnv):
-    """``len(env_fns)`` envs in ``n_workers`` subprocesses (contiguous shares, as even as
-    possible). Env ``i`` lives in worker ``i * n_workers // n_envs``.
+    """``len(env_fns)`` envs in ``n_workers`` subprocesses, in contiguous shares as even as
+    possible (5 envs over 2 workers: envs 0-1 and 2-4).
 
     Args:
         env_fns: constructors of the envs (picklable with cloudpickle).
