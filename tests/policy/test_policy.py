@@ -164,7 +164,9 @@ def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
         "proprio",
         "distances",
         "--n-envs",
-        "1",
+        "3",
+        "--n-workers",  # envs shared by worker processes, killed with the learner
+        "2",
         "--steps",
         "100000",
         "--out",

@@ -38,6 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
     parser.add_argument("--steps", type=int, default=None, help="total env steps (preset's)")
     parser.add_argument("--n-envs", type=int, default=None, help="parallel envs (preset's)")
+    parser.add_argument(
+        "--n-workers",
+        type=int,
+        default=None,
+        help="worker processes the envs share (default: one per core); speed only",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
     parser.add_argument("--out", type=Path, help="run directory (new)")
@@ -60,6 +66,8 @@ def _train(args: argparse.Namespace) -> int:
             overrides["ppo_total_steps"] = args.steps
         if args.n_envs is not None:
             overrides["ppo_n_envs"] = args.n_envs
+        if args.n_workers is not None:
+            overrides["ppo_n_workers"] = args.n_workers
         config = TrainConfig.from_preset(
             args.preset,
             prior=args.prior,
