@@ -101,14 +101,9 @@ def interleaved_rates(steppers: dict[str, _Stepper], steps: int, chunk: int = 10
     return {name: stepper.rate for name, stepper in steppers.items()}
 
 
-def render_pass_ms(env: gym.Env, repeats: int = 200) -> float:
-    """Milliseconds of one egocentric RGB-D render pass."""
-    unwrapped = env.unwrapped
-    unwrapped.render_egocentric()
-    start = time.perf_counter()
-    for _ in range(repeats):
-        unwrapped.render_egocentric()
-    return 1000 * (time.perf_counter() - start) / repeats
+def _render_stepper(env: gym.Env) -> _Stepper:
+    """One egocentric RGB-D render pass of ``env``'s current scene per step."""
+    return _Stepper(lambda i: env.unwrapped.render_egocentric(), lambda: None)
 
 
 def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]:
@@ -135,11 +130,15 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
         steps,
     )
     image = interleaved_rates(
-        {"state": _env_stepper(state_env, actions), "image": _env_stepper(image_env, actions)},
+        {
+            "state": _env_stepper(state_env, actions),
+            "image": _env_stepper(image_env, actions),
+            "render": _render_stepper(image_env),
+        },
         max(200, steps // 5),
         chunk=50,
     )
-    render_ms = render_pass_ms(image_env)
+    render_ms = 1000 / image["render"]
     for env in (state_env, image_env, adroit):
         env.close()
     raw, state = rates["raw"], rates["state"]
