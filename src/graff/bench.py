@@ -223,7 +223,7 @@ def training_benchmark(
                 alone.step(actions[i % 64])
             for _ in range(updates):
                 start = time.perf_counter()
-                for i in range(per_update // alone.num_envs):
+                for i in range(config.ppo.n_steps):
                     alone.step(actions[i % 64])
                 elapsed["env"] += time.perf_counter() - start
                 start = time.perf_counter()
@@ -232,7 +232,7 @@ def training_benchmark(
     finally:
         alone.close()
         model.get_env().close()
-    env_rate_ = updates * (per_update // alone.num_envs) * alone.num_envs / elapsed["env"]
+    env_rate_ = updates * per_update / elapsed["env"]
     train_rate = updates * per_update / elapsed["training"]
     return {
         "preset": preset,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -93,7 +95,8 @@ def test_worker_count_is_checked():
     with pytest.raises(TrainConfigError, match="n_workers must be between 1 and n_envs=4"):
         PPOConfig(n_envs=4, n_workers=0)
     assert PPOConfig(n_envs=4, n_workers=3).workers == 3
-    assert 1 <= PPOConfig(n_envs=4).workers <= 4
+    assert PPOConfig(n_envs=4).workers == min(4, os.cpu_count() or 1)  # one per core
+    assert PPOConfig(n_envs=1).workers == 1
 
 
 def test_grouping_envs_into_workers_changes_no_result():
@@ -107,6 +110,7 @@ def test_grouping_envs_into_workers_changes_no_result():
             "smoke", obs=("proprio", "distances"), ppo_n_envs=3, ppo_n_workers=workers
         )
         venv = make_vec_env(config)
+        venv.seed(5)  # the workers reseed their shares exactly as one DummyVecEnv would
         observations = [venv.reset()]
         observations += [venv.step(step_actions)[0] for step_actions in actions]
         venv.close()

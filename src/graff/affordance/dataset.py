@@ -30,7 +30,6 @@ from __future__ import annotations
 import json
 import logging
 import multiprocessing
-import os
 import re
 import time
 import zlib
@@ -418,7 +417,6 @@ def _render_job(args: tuple[_Job, Path, int, RenderConfig, str | Path | None]) -
     missing = [s for s in job.samples if not _is_done(out, s[0])]
     if not missing:
         return len(job.samples)
-    os.environ.setdefault("MUJOCO_GL", "egl")
     asset = resolve_object(job.instance.name, contactdb_root=contactdb_root)
     scene = SceneRenderer(asset, config)
     try:

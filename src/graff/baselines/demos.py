@@ -394,11 +394,12 @@ def _demonstrate(
     observations, actions, executed, rewards, success = [obs], [], [], [], []
     done = False
     while not done:
-        action = expert.act(obs)
+        action = executed_action = expert.act(obs)
         if action_noise > 0:
             perturbed = action + noise.normal(0.0, action_noise, action.shape)
-            executed.append(np.clip(perturbed, -1.0, 1.0).astype(np.float32))
-        obs, reward, terminated, truncated, info = env.step(executed[-1] if executed else action)
+            executed_action = np.clip(perturbed, -1.0, 1.0).astype(np.float32)
+            executed.append(executed_action)
+        obs, reward, terminated, truncated, info = env.step(executed_action)
         observations.append(obs)
         actions.append(action)
         rewards.append(reward)

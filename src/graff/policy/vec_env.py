@@ -61,11 +61,10 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
             remote.send(("error", traceback.format_exc()))
 
 
-def _reset(envs: DummyVecEnv, seeds: list[int | None], options: list[dict]) -> tuple:
-    for index, seed in enumerate(seeds):
-        envs._seeds[index] = seed
-    for index, option in enumerate(options):
-        envs._options[index] = option
+def _reset(envs: DummyVecEnv, first_seed: int | None, options: list[dict]) -> tuple:
+    if first_seed is not None:  # VecEnv.seed gave the envs consecutive seeds
+        envs.seed(first_seed)
+    envs.set_options(options)
     return envs.reset(), envs.reset_infos
 
 
@@ -131,9 +130,8 @@ class WorkerPoolVecEnv(VecEnv):
 
     def reset(self) -> VecEnvObs:
         for remote, share in zip(self.remotes, self._shares, strict=True):
-            seeds = [self._seeds[i] for i in share]
             options = [self._options[i] for i in share]
-            remote.send(("reset", (seeds, options)))
+            remote.send(("reset", (self._seeds[share.start], options)))
         results = self._receive_all(self.remotes)
         obs, reset_infos = zip(*results, strict=True)
         self.reset_infos = [info for share in reset_infos for info in share]
