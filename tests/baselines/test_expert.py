@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from graff.baselines.expert import ScriptedExpert
+from graff.baselines.expert import ExpertConfig, ScriptedExpert
 from graff.cli import main
 from graff.evaluation.protocol import EvalConfig, run_episode
 from graff.objects.asset import ObjectAsset
@@ -62,6 +62,7 @@ def test_expert_run_json_matches_graff_evaluate(
     ran = json.loads(capsys.readouterr().out)
     assert main(["evaluate", "expert", *common]) == 0
     evaluated = json.loads(capsys.readouterr().out)
+    assert ran.pop("expert") == {"rehearsals": ExpertConfig.rehearsals}
     assert ran == evaluated
     row = ran["per_object"]["block"]
     assert row["success"] == 1.0 and row["episodes"] == 1
@@ -72,3 +73,44 @@ def test_expert_run_rejects_bad_counts(block_folder: Path) -> None:
     args = ["expert", "run", "--objects", str(block_folder), "--no-progress"]
     assert main([*args, "--episodes", "0"]) == 2
     assert main([*args, "--video-episodes", "0", "--video", "v"]) == 2
+
+
+def _episode(env: gym.Env, expert: ScriptedExpert, seed: int, yaw: float, plan=None):
+    """Run one episode from ``reset``; returns the per-step success flags and final qpos."""
+    obs, _ = env.reset(seed=seed, options={"yaw": yaw})
+    expert.reset(plan)
+    held = []
+    for _ in range(env.unwrapped.config.max_episode_steps):
+        obs, _, _, _, info = env.step(expert.act(obs))
+        held.append(bool(info["success"]))
+    return held, env.unwrapped.data.qpos.copy()
+
+
+def test_rehearsal_finds_a_grasp_the_ranking_misses() -> None:
+    # The mug at 38 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
+    env = gym.make("graff/Grasp-v0", object="mug")
+    yaw = 180.0 * 4 / 19
+    untried, _ = _episode(env, ScriptedExpert(env, ExpertConfig(rehearsals=0)), 4, yaw)
+    expert = ScriptedExpert(env)
+    rehearsed, _ = _episode(env, expert, 4, yaw)
+    env.close()
+    assert not all(untried[-50:])
+    assert all(rehearsed[-50:])
+    assert expert.plan is not None
+
+
+def test_rehearsing_leaves_the_episode_as_executing_the_plan_would(block: ObjectAsset) -> None:
+    env = gym.make("graff/Grasp-v0", object=block)
+    expert = ScriptedExpert(env)
+    held, qpos = _episode(env, expert, 0, 60.0)
+    again, qpos_again = _episode(
+        env, ScriptedExpert(env, ExpertConfig(rehearsals=0)), 0, 60.0, plan=expert.plan
+    )
+    env.close()
+    assert held == again
+    np.testing.assert_array_equal(qpos, qpos_again)
+
+
+def test_rehearsals_must_be_non_negative() -> None:
+    with pytest.raises(ValueError, match="rehearsals"):
+        ExpertConfig(rehearsals=-1)

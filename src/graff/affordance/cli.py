@@ -118,22 +118,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and the novel and ContactDB evaluation sets, train, evaluate, write RESULTS "
         "(resumable: rerun the same command to continue).",
     )
-    reproduce.add_argument("--preset", choices=("cpu", "paper"), default="cpu")
-    reproduce.add_argument("--out", type=Path, default=Path("runs/affordance_cpu"), metavar="DIR")
-    reproduce.add_argument("--results", type=Path, default=Path("results/affordance_cpu.json"))
+    reproduce.add_argument(
+        "--preset", choices=("cpu", "paper"), default="cpu", help="training preset (cpu)"
+    )
+    reproduce.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/affordance_cpu"),
+        metavar="DIR",
+        help="experiment folder: data, run, figure (runs/affordance_cpu)",
+    )
+    reproduce.add_argument(
+        "--results",
+        type=Path,
+        default=Path("results/affordance_cpu.json"),
+        metavar="JSON",
+        help="results file (results/affordance_cpu.json)",
+    )
     reproduce.add_argument("--workers", type=int, default=2, help="render processes (2)")
+    # Defaults (None here) are graff.affordance.experiment.Experiment's.
+    reproduce.add_argument("--epochs", type=int, help="training epochs (the preset's)")
     reproduce.add_argument(
-        "--per-object", type=int, default=100, metavar="K", help="seen samples per category (100)"
+        "--per-object", type=int, metavar="K", help="seen samples per category (80)"
     )
-    reproduce.add_argument(
-        "--instances", type=int, default=10, help="instances of each seen category (10)"
-    )
+    reproduce.add_argument("--instances", type=int, help="instances of each seen category (1)")
     reproduce.add_argument(
         "--split",
         choices=("instance", "sample"),
-        default="instance",
-        help="seen train/val/test by instance (held-out shapes, default) or by sample "
-        "(new views of the training objects; with --instances 1, the paper's protocol)",
+        help="seen train/val/test by sample (new views of the training objects; with "
+        "--instances 1, the paper's protocol; the default) or by instance (held-out shapes)",
     )
     add_contactdb_option(reproduce)
     reproduce.set_defaults(func=_reproduce)
@@ -212,11 +225,13 @@ def _reproduce(args: argparse.Namespace) -> int:
     results = reproduce(
         Experiment(
             preset=args.preset,
-            per_object=args.per_object,
-            instances=args.instances,
-            split=args.split,
             workers=args.workers,
             contactdb_root=args.contactdb_root,
+            **{
+                key: value
+                for key in ("epochs", "per_object", "instances", "split")
+                if (value := getattr(args, key)) is not None
+            },
         ),
         args.out,
         args.results,

@@ -36,6 +36,7 @@ class Experiment:
 
     Attributes:
         preset: training preset (``cpu`` or ``paper``).
+        epochs: training epochs (None: the preset's).
         per_object: training-set samples per seen category (spread over its instances).
         instances: instances (seeds) of each seen category.
         split: split rule of the seen set, ``"instance"`` or ``"sample"``.
@@ -48,9 +49,10 @@ class Experiment:
     """
 
     preset: str = "cpu"
-    per_object: int = 100
-    instances: int = 10
-    split: str = "instance"
+    epochs: int | None = None
+    per_object: int = 80
+    instances: int = 1
+    split: str = "sample"
     eval_per_object: int = 20
     eval_instances: int = 10
     workers: int = 2
@@ -65,7 +67,7 @@ class Experiment:
 def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | Path) -> dict:
     """Run (or resume) the experiment in ``out_dir``; write and return the results."""
     out = Path(out_dir)
-    config = preset(experiment.preset)
+    config = preset(experiment.preset, epochs=experiment.epochs)
     size = config.model.image_size
     render = {"seed": experiment.seed, "image_size": size, "workers": experiment.workers}
     sets = {

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from graff.baselines.expert import ExpertConfig, ScriptedExpert
 from graff.evaluation import metrics
 
 if TYPE_CHECKING:
@@ -69,6 +70,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     run.add_argument("--no-stability", action="store_true", help="skip the stability test (faster)")
     run.add_argument(
+        "--rehearsals",
+        type=int,
+        default=ExpertConfig.rehearsals,
+        metavar="N",
+        help="best-ranked grasps the expert may rehearse in a noise-free copy of the scene "
+        f"before each episode; 0 executes the best-ranked one untried (default: "
+        f"{ExpertConfig.rehearsals})",
+    )
+    run.add_argument(
         "--video",
         type=Path,
         default=None,
@@ -90,10 +100,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from graff.evaluation.cli import print_table
-    from graff.evaluation.protocol import EvalConfig, evaluate, policy_factory, write_results
+    from graff.evaluation.protocol import EvalConfig, evaluate, write_results
 
     if args.video_episodes < 1:
         raise ValueError(f"--video-episodes must be >= 1, got {args.video_episodes}")
+    expert = ExpertConfig(rehearsals=args.rehearsals)
     config = EvalConfig(
         episodes=args.episodes,
         seed=args.seed,
@@ -102,15 +113,18 @@ def _run(args: argparse.Namespace) -> int:
         stability=not args.no_stability,
     )
     options: dict[str, Any] = {} if args.mass is None else {"mass": args.mass}
-    make_policy, _ = policy_factory("expert")
     result = {
         "policy": "expert",
-        **evaluate(make_policy, args.objects, options, config, progress=not args.no_progress),
-    }
+        "expert": {"rehearsals": expert.rehearsals},
+        **evaluate(
+            lambda env: ScriptedExpert(env, expert), args.objects, options, config,
+            progress=not args.no_progress,
+        ),
+    }  # fmt: skip
     if args.out:
         write_results(result, args.out)
     if args.video is not None:
-        record_videos(args.objects, args.video, config, args.video_episodes, options)
+        record_videos(args.objects, args.video, config, args.video_episodes, options, expert)
     if args.json:
         printable = {k: v for k, v in result.items() if k != "episodes"}
         print(json.dumps(printable, indent=2, default=str))
@@ -125,6 +139,7 @@ def record_videos(
     config: EvalConfig,
     count: int,
     env_options: dict[str, Any] | None = None,
+    expert: ExpertConfig | None = None,
 ) -> list[Path]:
     """Record the expert's first ``count`` protocol episodes per object (same seeds and yaws).
 
@@ -132,7 +147,6 @@ def record_videos(
     """
     import gymnasium as gym
 
-    from graff.baselines.expert import ScriptedExpert
     from graff.evaluation.protocol import evenly_spread_yaws
     from graff.sim.video import record_episode
 
@@ -142,11 +156,11 @@ def record_videos(
         env = gym.make(
             "graff/Grasp-v0", object=name, render_mode="rgb_array", **(env_options or {})
         )
-        expert = ScriptedExpert(env)
+        policy = ScriptedExpert(env, expert)
         stem = env.unwrapped.asset.name.replace(":", "_")
         for k, yaw in enumerate(yaws):
             path = folder / f"{stem}-{k}.mp4"
-            record_episode(env, expert, path, seed=config.seed + k, yaw=float(yaw))
+            record_episode(env, policy, path, seed=config.seed + k, yaw=float(yaw))
             paths.append(path)
         env.close()
     return paths

@@ -14,11 +14,15 @@ points from the environment (``env.unwrapped``) and grasps from above in five ph
    grip force;
 5. **lift**: the palm rises straight up and holds until the episode ends.
 
-Where to grasp is planned once per episode (:func:`plan_grasp`): among candidate centres on
-the affordance region and hand yaws the arm can reach, the planner keeps those whose object
-cross-section fits between the open tips and whose tips descend clear of the object, and
-picks the one nearest the object's centre of mass, preferring for an elongated region (a
-handle) a palm lying across it. Nothing is tuned per object.
+Where to grasp is planned once per episode (:func:`grasp_candidates`): among candidate
+centres on the affordance region and hand yaws the arm can reach, the planner prefers those
+whose object cross-section fits between the open tips and whose tips descend clear of the
+object, nearest the object's centre of mass, and for an elongated region (a handle) a palm
+lying across it. Geometry alone cannot tell which grasp will hold (a handle slips, a heavy
+head tips the object), so the expert *rehearses*: it runs the best-ranked distinct grasps,
+in turn, in a noise-free copy of the scene from the episode's first state, and executes the
+first one that lifts and holds the object (the best-ranked one if none does). Nothing is
+tuned per object.
 
 The arm is driven with MuJoCo's Jacobians: damped least squares on the six arm joints and the
 two wrist joints (``mj_jac`` on a point of the palm), solved on a scratch
@@ -34,6 +38,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from graff.evaluation import metrics
 from graff.sim import entities
 
 ARM_JOINTS = ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz", "WRJ1", "WRJ0")
@@ -113,6 +118,11 @@ class ExpertConfig:
         clearance: least height (m) of the palm surface above the object's top under it.
         yaw_limits: hand yaws (rad, about the vertical, from rest) the arm reaches.
         yaw_candidates: hand yaws the planner tries, spread over ``yaw_limits``.
+        rehearsals: how many of the best-ranked distinct grasps the expert may rehearse in a
+            noise-free copy of the scene at the episode's start; it executes the first that
+            lifts and holds the object (0: execute the best-ranked grasp untried).
+        distinct_yaw: a candidate within this yaw (rad) of a better-ranked one ...
+        distinct_centre: ... and within this distance (m) of its centre is dropped.
         elongation: principal-axis ratio above which a region counts as a handle.
         handle_weight: planner cost (m/rad) of a palm not lying across a handle.
         yaw_weight: planner cost (m/rad) of turning the hand from its rest yaw.
@@ -154,6 +164,9 @@ class ExpertConfig:
     clearance: float = 0.01
     yaw_limits: tuple[float, float] = (-0.95, 0.6)
     yaw_candidates: int = 14
+    rehearsals: int = 16
+    distinct_yaw: float = 0.2
+    distinct_centre: float = 0.02
     elongation: float = 1.6
     handle_weight: float = 0.03
     yaw_weight: float = 0.003
@@ -167,6 +180,10 @@ class ExpertConfig:
     via_hand: dict[str, float] = field(default_factory=_default_via)
     closed_hand: dict[str, float] = field(default_factory=_default_closed)
     squeeze_hand: dict[str, float] = field(default_factory=_default_squeeze)
+
+    def __post_init__(self) -> None:
+        if self.rehearsals < 0:
+            raise ValueError(f"rehearsals must be >= 0, got {self.rehearsals}")
 
     @property
     def close_start(self) -> int:
@@ -263,17 +280,17 @@ def _object_vertices(base: Any) -> np.ndarray:
     return vertices[::stride] @ orientation.T + position
 
 
-def plan_grasp(env: Any, config: ExpertConfig, hand: HandGeometry) -> GraspPlan:
-    """Choose the grasp centre and hand yaw from the object's pose, geometry and region.
+def grasp_candidates(env: Any, config: ExpertConfig, hand: HandGeometry) -> list[GraspPlan]:
+    """Distinct grasps to try, best first.
 
-    Candidates are the affordance points and their centroid, each with ``yaw_candidates``
+    Centres are the affordance points and their centroid, each tried at ``yaw_candidates``
     reachable yaws. A candidate is feasible when the object's cross-section between the
     thumb and the fingers (over the hand's width) fits between the open tips with
-    ``tip_margin`` to spare, and no tip comes down on the object. Among feasible candidates
-    (all, if none is) the planner minimises the horizontal distance to the object's centre of
-    mass, plus ``centroid_weight`` times the distance to the region's centroid,
-    ``handle_weight`` per radian the palm is off across an elongated region and
-    ``yaw_weight`` per radian of hand yaw.
+    ``tip_margin`` to spare, and no tip comes down on the object. Candidates are ranked by
+    cost (feasible ones first): the horizontal distance to the object's centre of mass, plus
+    ``centroid_weight`` times the distance to the region's centroid, ``handle_weight`` per
+    radian the palm is off across an elongated region and ``yaw_weight`` per radian of yaw.
+    A candidate within ``distinct_yaw`` and ``distinct_centre`` of a better one is dropped.
     """
     base = env.unwrapped
     points = base.affordance_points()
@@ -282,9 +299,8 @@ def plan_grasp(env: Any, config: ExpertConfig, hand: HandGeometry) -> GraspPlan:
     com = base.data.xipos[base.model.body(entities.OBJECT_BODY).id]
     preferred = _handle_yaw(points, config.elongation)
     centres = np.vstack([centroid, points])
-    yaws = np.linspace(*config.yaw_limits, config.yaw_candidates)
-    best: tuple[float, float, np.ndarray, float, float, bool] | None = None
-    for yaw in yaws:
+    scored: list[tuple[float, float, np.ndarray, float, float, bool]] = []
+    for yaw in np.linspace(*config.yaw_limits, config.yaw_candidates):
         rotation = _yaw_rotation(yaw) @ NEUTRAL_PALM
         for centre in centres:
             along, near, feasible = _fit_along(world, centre, rotation, hand, config)
@@ -294,10 +310,31 @@ def plan_grasp(env: Any, config: ExpertConfig, hand: HandGeometry) -> GraspPlan:
                 off = abs((yaw - preferred + np.pi / 2) % np.pi - np.pi / 2)
                 cost += config.handle_weight * off
             cost += 0.0 if feasible else 1.0
-            if best is None or cost < best[0]:
-                best = (cost, float(yaw), centre, along, near, feasible)
-    assert best is not None
-    _, yaw, centre, along, near, feasible = best
+            scored.append((cost, float(yaw), centre, along, near, feasible))
+    scored.sort(key=lambda item: item[0])
+    plans: list[GraspPlan] = []
+    for _, yaw, centre, along, near, feasible in scored:
+        if any(
+            abs(plan.yaw - yaw) < config.distinct_yaw
+            and np.linalg.norm(plan.centre - centre) < config.distinct_centre
+            for plan in plans
+        ):
+            continue
+        plans.append(_grasp_plan(world, centre, yaw, along, near, feasible, hand, config))
+    return plans
+
+
+def _grasp_plan(
+    world: np.ndarray,
+    centre: np.ndarray,
+    yaw: float,
+    along: float,
+    near: float,
+    feasible: bool,
+    hand: HandGeometry,
+    config: ExpertConfig,
+) -> GraspPlan:
+    """The grasp and pre-grasp poses of a chosen centre and yaw."""
     rotation = _yaw_rotation(yaw) @ NEUTRAL_PALM
     point = np.array([config.grasp_across, hand.lowest, along])
     # Height: the lowest tip skims the table, unless the palm must clear the object's top.
@@ -447,25 +484,64 @@ class ScriptedExpert:
         self._model: mujoco.MjModel | None = None
         self._ik: _ArmIK | None = None
         self._hand: HandGeometry | None = None
+        self._rehearsal: tuple[mujoco.MjModel, Any, ScriptedExpert] | None = None
         self._step = 0
 
-    def reset(self) -> None:
-        """Plan a new episode: call after ``env.reset``."""
+    def reset(self, plan: GraspPlan | None = None) -> None:
+        """Plan a new episode: call after ``env.reset`` (``plan``: execute this grasp)."""
         base = self.env.unwrapped
         if base.model is not self._model:
             self._bind(base.model)
         assert self._ik is not None and self._hand is not None
+        if plan is None:
+            candidates = grasp_candidates(self.env, self.config, self._hand)
+            rehearsed = candidates[: self.config.rehearsals]
+            plan = next((c for c in rehearsed if self._rehearse(c)), candidates[0])
         self._step = 0
-        self.plan = plan_grasp(self.env, self.config, self._hand)
+        self.plan = plan
         qpos = base.data.qpos.copy()
         self._q_start = qpos[self._ik.qpos_adr].copy()
         self._q_pregrasp = self._ik.solve(
-            qpos, self._q_start, self.plan.point, self.plan.pregrasp, self.plan.rotation, 100
+            qpos, self._q_start, plan.point, plan.pregrasp, plan.rotation, 100
         )
         self._q_cmd = self._q_start.copy()
         self._q_ik = self._q_pregrasp.copy()
         self._carried = 0.0
         self._ctrl_start = base.data.ctrl.copy()
+
+    def _rehearse(self, plan: GraspPlan) -> bool:
+        """Whether ``plan``, executed in a noise-free copy of the current scene, succeeds."""
+        base = self.env.unwrapped
+        if self._rehearsal is None or self._rehearsal[0] is not base.model:
+            scene = self._rehearsal_env(base)
+            self._rehearsal = (base.model, scene, ScriptedExpert(scene, self.config))
+        _, scene, actor = self._rehearsal
+        scene.reset()
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(base.model, kind))
+        mujoco.mj_getState(base.model, base.data, state, kind)
+        mujoco.mj_setState(scene.model, scene.data, state, kind)
+        mujoco.mj_forward(scene.model, scene.data)
+        actor.reset(plan)
+        # The evaluation's criterion: held for the last HOLD_STEPS steps.
+        steps = scene.config.max_episode_steps
+        for t in range(steps):
+            _, _, terminated, _, info = scene.step(actor.act())
+            if terminated or (t >= steps - metrics.HOLD_STEPS and not info["success"]):
+                return False
+        return True
+
+    @staticmethod
+    def _rehearsal_env(base: Any) -> Any:
+        """A noise-free, state-only env of the same object, mass, scale and timing."""
+        from graff.sim.grasp_env import GraspEnv
+
+        cfg = base.config
+        return GraspEnv(
+            object=base.asset, obs=("proprio",), prior="none", mass=cfg.mass, scale=cfg.scale,
+            frame_skip=cfg.frame_skip, timestep=cfg.timestep, lift_height=cfg.lift_height,
+            max_episode_steps=cfg.max_episode_steps,
+        )  # fmt: skip
 
     def _bind(self, model: mujoco.MjModel) -> None:
         """Per-model set-up: solver, actuator indices, hand postures and their geometry."""
