@@ -31,7 +31,7 @@ two wrist joints (``mj_jac`` on a point of the palm), solved on a scratch
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import gymnasium as gym
@@ -533,15 +533,15 @@ class ScriptedExpert:
 
     @staticmethod
     def _rehearsal_env(base: Any) -> Any:
-        """A noise-free, state-only env of the same object, mass, scale and timing."""
+        """The env's own configuration and object, without noise, on state observations."""
         from graff.sim.grasp_env import GraspEnv
 
-        cfg = base.config
-        return GraspEnv(
-            object=base.asset, obs=("proprio",), prior="none", mass=cfg.mass, scale=cfg.scale,
-            frame_skip=cfg.frame_skip, timestep=cfg.timestep, lift_height=cfg.lift_height,
-            max_episode_steps=cfg.max_episode_steps,
+        options = {f.name: getattr(base.config, f.name) for f in fields(base.config)}
+        options.update(
+            object=base.asset, obs=("proprio",), prior="none", noise=None,
+            affordance_source="ground_truth", affordance_checkpoint=None,
         )  # fmt: skip
+        return GraspEnv(**options)
 
     def _bind(self, model: mujoco.MjModel) -> None:
         """Per-model set-up: solver, actuator indices, hand postures and their geometry."""
