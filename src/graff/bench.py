@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -198,6 +197,7 @@ def training_benchmark(
     """
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     from graff.policy.config import TrainConfig
     from graff.policy.train import make_vec_env, normalize_observations, ppo_kwargs
@@ -215,20 +215,20 @@ def training_benchmark(
         normalize_observations(make_vec_env(config), config),
         **ppo_kwargs(config, run=None),
     )
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
     elapsed = {"env": 0.0, "training": 0.0}
     try:
-        with tempfile.TemporaryDirectory():
-            model.learn(per_update)  # warm-up update
-            for i in range(20):
+        model.learn(per_update)  # warm-up update
+        for i in range(20):
+            alone.step(actions[i % 64])
+        for _ in range(updates):
+            start = time.perf_counter()
+            for i in range(config.ppo.n_steps):
                 alone.step(actions[i % 64])
-            for _ in range(updates):
-                start = time.perf_counter()
-                for i in range(config.ppo.n_steps):
-                    alone.step(actions[i % 64])
-                elapsed["env"] += time.perf_counter() - start
-                start = time.perf_counter()
-                model.learn(per_update, reset_num_timesteps=False)
-                elapsed["training"] += time.perf_counter() - start
+            elapsed["env"] += time.perf_counter() - start
+            start = time.perf_counter()
+            model.learn(per_update, reset_num_timesteps=False)
+            elapsed["training"] += time.perf_counter() - start
     finally:
         alone.close()
         model.get_env().close()

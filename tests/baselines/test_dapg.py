@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from graff.baselines.dapg import (
@@ -61,7 +62,7 @@ def _demo_data(n: int = 32, seed: int = 0, obs_noise: float = 0.0) -> DemoData:
 def _model(scale_by_advantage: bool = False) -> DAPG:
     venv = DummyVecEnv([PointEnv])
     dapg = DAPGConfig(LAMBDA0, LAMBDA1, demo_batch_size=16, scale_by_advantage=scale_by_advantage)
-    return DAPG(
+    model = DAPG(
         "MultiInputPolicy",
         venv,
         demos=_demo_data(),
@@ -73,6 +74,8 @@ def _model(scale_by_advantage: bool = False) -> DAPG:
         seed=0,
         device="cpu",
     )
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
+    return model
 
 
 def _gaussian_nll(model: DAPG, batch) -> float:
