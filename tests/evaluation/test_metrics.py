@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from graff.evaluation import metrics
-from graff.evaluation.protocol import EvalConfig, evenly_spread_yaws, mean_and_std_over_runs
+from graff.evaluation.protocol import (
+    EvalConfig,
+    evaluate,
+    evenly_spread_yaws,
+    mean_and_std_over_runs,
+)
 
 
 def outcome(success=True, stable=True, functional=True, distance=0.03):
@@ -74,3 +79,15 @@ def test_mean_and_std_over_runs():
 def test_bad_protocol_settings():
     with pytest.raises(ValueError, match="episodes must be >= 1"):
         EvalConfig(episodes=0)
+
+
+def test_a_bad_object_name_fails_before_any_episode_runs():
+    made = []
+
+    def make_policy(env):
+        made.append(env)
+        raise AssertionError("no episode should start")
+
+    with pytest.raises(ValueError, match="unknown object 'mgu'"):
+        evaluate(make_policy, ["mug", "mgu"], config=EvalConfig(episodes=1), progress=False)
+    assert made == []

@@ -24,6 +24,8 @@ from tqdm import tqdm
 import graff  # noqa: F401  (registers graff/Grasp-v0)
 from graff.evaluation import metrics
 from graff.io import atomic_write, write_json
+from graff.objects.asset import ObjectAsset
+from graff.objects.registry import resolve_object
 from graff.sim.video import FunctionPolicy, Policy
 
 logger = logging.getLogger(__name__)
@@ -115,21 +117,28 @@ def stability_test(env: gym.Env, force: float, steps: int) -> bool:
 # -------------------------------------------------------------------- objects
 def evaluate(
     make_policy: PolicyFactory,
-    objects: Sequence[str],
+    objects: Sequence[str | ObjectAsset],
     env_options: dict[str, Any] | None = None,
     config: EvalConfig | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Evaluate a policy on each object; returns per-object metrics, their mean and episodes."""
+    """Evaluate a policy on each object; returns per-object metrics, their mean and episodes.
+
+    Objects are names (as ``resolve_object`` takes them) or assets; all are resolved before
+    the first episode, so a bad name is an error at once.
+    """
     config = config or EvalConfig()
     env_options = {k: v for k, v in (env_options or {}).items() if k != "object"}
     yaws = evenly_spread_yaws(config.episodes)
+    # Resolve every object first: a misspelt fifth object fails now, not after four objects.
+    root = env_options.get("contactdb_root")
+    assets = [resolve_object(name, contactdb_root=root) for name in objects]
     per_object, episodes = {}, []
     bar = tqdm(
         total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
     )
-    for name in objects:
-        env = gym.make("graff/Grasp-v0", object=name, **env_options)
+    for asset in assets:
+        env = gym.make("graff/Grasp-v0", object=asset, **env_options)
         policy = make_policy(env)
         outcomes = []
         for k, yaw in enumerate(yaws):
@@ -182,8 +191,6 @@ def mass_scale_grid(
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """The paper's robustness study: metrics over m/m0 x s/s0 (m0 = the object's mass)."""
-    from graff.objects.registry import resolve_object
-
     base = dict(env_options or {})
     rows = []
     for mass_ratio, scale_ratio in itertools.product(mass_ratios, scale_ratios):
@@ -191,7 +198,7 @@ def mass_scale_grid(
         for name in objects:
             asset = resolve_object(name, contactdb_root=base.get("contactdb_root"))
             options = {**base, "mass": asset.mass * mass_ratio, "scale": asset.scale * scale_ratio}
-            result = evaluate(make_policy, [name], options, config, progress=progress)
+            result = evaluate(make_policy, [asset], options, config, progress=progress)
             per_object.update(result["per_object"])
         rows.append(
             {"mass_ratio": mass_ratio, "scale_ratio": scale_ratio, **mean_over(per_object.values())}
