@@ -108,6 +108,14 @@ def smoke_run(tmp_path_factory) -> Path:
     return run
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_bad_object_fails_before_the_run_folder_exists(tmp_path, workers):
+    config = _smoke(objects=("mug", "mgu"), ppo_n_envs=2, ppo_n_workers=workers)
+    with pytest.raises(ValueError, match="unknown object 'mgu'"):
+        train(config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()  # so the corrected command can use the same --out
+
+
 def test_training_writes_checkpoints_config_and_logs(smoke_run):
     config = json.loads((smoke_run / "config.json").read_text())
     assert config["seed"] == 0 and config["train"]["prior"] == "graff"

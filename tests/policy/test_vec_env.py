@@ -89,6 +89,18 @@ def test_an_env_error_reaches_the_caller_with_its_traceback(pool):
         pool.step(actions)
 
 
+def _broken(i: int) -> gym.Env:
+    if i == 3:
+        raise ValueError("env 3 has no such object")
+    return Counter(i)
+
+
+def test_an_env_that_fails_to_build_is_reported_at_construction():
+    fns = [lambda i=i: _broken(i) for i in range(5)]
+    with pytest.raises(WorkerError, match="env 3 has no such object"):
+        WorkerPoolVecEnv(fns, n_workers=2, start_method="fork")
+
+
 def test_worker_count_is_checked():
     with pytest.raises(ValueError, match="n_workers must be between 1 and n_envs=2"):
         WorkerPoolVecEnv(_fns(2), n_workers=3)

@@ -113,7 +113,12 @@ def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | Non
     seed = config.seed if seed is None else seed
     options = env_options(config)
     fns = [make_env_fn(options, rank, seed) for rank in range(n_envs)]
-    return WorkerPoolVecEnv(fns, workers) if workers > 1 else DummyVecEnv(fns)
+    if workers == 1:
+        return DummyVecEnv(fns)
+    # One env built here first: a bad option or object fails in this process, with its own
+    # message, rather than as a traceback from every worker.
+    gym.make("graff/Grasp-v0", **options).close()
+    return WorkerPoolVecEnv(fns, workers)
 
 
 def normalize_observations(venv: VecEnv, config: TrainConfig) -> VecNormalize:
@@ -300,20 +305,25 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     run = Path(run)
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
-    run.mkdir(parents=True, exist_ok=True)
-    write_json(
-        run / "config.json",
-        {
-            "train": config.to_dict(),
-            "env_options": env_options(config),
-            "seed": config.seed,
-            "versions": package_versions(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        },
-    )
     set_random_seed(config.seed)
+    # The envs come first, so a bad option or object leaves no half-made run folder behind.
     venv = normalize_observations(make_vec_env(config), config)
-    model = PPO("MultiInputPolicy", venv, **ppo_kwargs(config, run))
+    try:
+        run.mkdir(parents=True, exist_ok=True)
+        write_json(
+            run / "config.json",
+            {
+                "train": config.to_dict(),
+                "env_options": env_options(config),
+                "seed": config.seed,
+                "versions": package_versions(),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            },
+        )
+        model = PPO("MultiInputPolicy", venv, **ppo_kwargs(config, run))
+    except BaseException:
+        venv.close()
+        raise
     return learn(model, config, run, progress, reset=True)
 
 

@@ -34,7 +34,12 @@ class WorkerError(RuntimeError):
 
 def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> None:
     parent_remote.close()
-    envs = DummyVecEnv(env_fns.var)
+    try:
+        envs = DummyVecEnv(env_fns.var)
+    except Exception:  # a bad option or object: the main process raises it at its first request
+        remote.send(("error", traceback.format_exc()))
+        remote.close()
+        return
     handlers: dict[str, Callable[[Any], Any]] = {
         "step": lambda actions: (*envs.step(actions), envs.reset_infos),
         "reset": lambda seeds_options: _reset(envs, *seeds_options),
@@ -104,8 +109,15 @@ class WorkerPoolVecEnv(VecEnv):
             self.remotes.append(remote)
             self.processes.append(process)
         self.waiting, self.closed = False, False
-        self.remotes[0].send(("spaces", None))
-        observation_space, action_space = self._receive(self.remotes[0])
+        for remote in self.remotes:  # every worker answers, so one that failed to build its
+            remote.send(("spaces", None))  # envs is reported here
+        try:
+            observation_space, action_space = self._receive_all(self.remotes)[0]
+        except (WorkerError, EOFError, OSError):
+            for process in self.processes:
+                process.terminate()
+                process.join()
+            raise
         super().__init__(n_envs, observation_space, action_space)
 
     # ------------------------------------------------------------------ stepping
