@@ -84,6 +84,12 @@ def test_resuming_with_other_settings_is_refused(tiny_data, tmp_path):
         render_tiny(copy, ["mug"])
 
 
+def test_a_bad_object_name_fails_before_the_folder_is_claimed(tmp_path):
+    with pytest.raises(ValueError, match="unknown object 'mgu'"):
+        render_tiny(tmp_path / "data", ["mug", "mgu"])
+    assert not (tmp_path / "data").exists()  # the corrected command can use the same --out
+
+
 def test_mask_is_the_visible_affordance_inside_the_silhouette(tiny_data, tiny_objects):
     manifest = load_manifest(tiny_data)
     asset = resolve_object("mug")

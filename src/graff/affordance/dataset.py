@@ -272,6 +272,9 @@ def render_dataset(
         raise ValueError(f"unknown split rule {split!r}; allowed: {', '.join(SPLIT_RULES)}")
     if n_per_object < 1 or instances < 1:
         raise ValueError("n_per_object and instances must be at least 1")
+    for name in objects:  # a bad name fails now, before a manifest claims the folder
+        if name not in builtin_names():
+            resolve_object(name, contactdb_root=contactdb_root)
     config = render or RenderConfig(image_size=image_size)
     out = Path(out_dir)
     settings = {
