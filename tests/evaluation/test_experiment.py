@@ -47,6 +47,13 @@ def test_missing_grid_file(tmp_path):
         GridSpec.from_file(tmp_path / "nope.yaml")
 
 
+def test_a_misspelt_object_fails_before_any_cell_runs(tmp_path):
+    spec = GridSpec.from_dict({**TINY, "eval_objects": {"seen": ["mug"], "novel": ["axxe"]}})
+    with pytest.raises(ValueError, match="unknown object 'axxe'"):
+        run_grid(spec, tmp_path / "grid")
+    assert not (tmp_path / "grid").exists()
+
+
 @pytest.fixture(scope="module")
 def tiny_grid(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("grid")

@@ -32,6 +32,7 @@ from typing import Any
 import yaml
 
 from graff.io import atomic_write, read_json, write_json
+from graff.objects.registry import resolve_object
 
 logger = logging.getLogger(__name__)
 
@@ -247,6 +248,10 @@ def robustness_cell(spec_dict: dict[str, Any], method: str, out: str) -> str:
 def run_grid(spec: GridSpec, out: str | Path, address: str | None = None) -> Path:
     """Run every cell not yet done; collect ``results.csv``; returns its path."""
     out = Path(out)
+    # Every object first: a misspelt one fails now, not after the training cells have run.
+    every = (*spec.objects, *(o for objs in spec.eval_objects.values() for o in objs))
+    for name in dict.fromkeys(every):
+        resolve_object(name)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "grid.json", asdict(spec))
     spec_dict = asdict(spec)
