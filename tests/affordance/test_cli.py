@@ -52,3 +52,12 @@ def test_predict_writes_one_mask_per_image_at_its_size(tiny_run, tmp_path, capsy
     mask = Image.open(tmp_path / "masks" / "photo.png")
     assert mask.size == (70, 50) and mask.mode == "L"
     assert str(tmp_path / "masks" / "photo.png") in capsys.readouterr().out
+
+
+def test_predict_checks_every_image_before_writing_a_mask(tiny_run, tmp_path, capsys):
+    image = tmp_path / "photo.jpg"
+    Image.fromarray(np.full((50, 70, 3), 128, dtype=np.uint8)).save(image)
+    assert run("affordance", "predict", str(tiny_run / "best.pt"), str(image),
+               str(tmp_path / "gone.png"), "--out", str(tmp_path / "masks")) == 2  # fmt: skip
+    assert "gone.png: image file not found" in capsys.readouterr().err
+    assert not (tmp_path / "masks").exists()

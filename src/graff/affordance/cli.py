@@ -206,6 +206,9 @@ def _predict(args: argparse.Namespace) -> int:
     from graff.affordance.files import read_image, write_png
     from graff.affordance.model import Predictor
 
+    missing = [path for path in args.images if not path.is_file()]
+    if missing:  # all checked before any mask is written
+        raise FileNotFoundError(f"{', '.join(map(str, missing))}: image file not found")
     predictor = Predictor(args.checkpoint)
     size = predictor.config.image_size
     args.out.mkdir(parents=True, exist_ok=True)
