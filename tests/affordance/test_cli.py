@@ -54,10 +54,10 @@ def test_predict_writes_one_mask_per_image_at_its_size(tiny_run, tmp_path, capsy
     assert str(tmp_path / "masks" / "photo.png") in capsys.readouterr().out
 
 
-def test_predict_checks_every_image_before_writing_a_mask(tiny_run, tmp_path, capsys):
+def test_predict_checks_every_image_before_writing_a_mask(tiny_run, tmp_path):
     image = tmp_path / "photo.jpg"
     Image.fromarray(np.full((50, 70, 3), 128, dtype=np.uint8)).save(image)
-    assert run("affordance", "predict", str(tiny_run / "best.pt"), str(image),
-               str(tmp_path / "gone.png"), "--out", str(tmp_path / "masks")) == 2  # fmt: skip
-    assert "gone.png: image file not found" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match=r"gone\.png: image file not found"):
+        run("affordance", "predict", str(tiny_run / "best.pt"), str(image),
+            str(tmp_path / "gone.png"), "--out", str(tmp_path / "masks"))  # fmt: skip
     assert not (tmp_path / "masks").exists()
