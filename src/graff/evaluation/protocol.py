@@ -183,7 +183,7 @@ def mean_and_std_over_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 def mass_scale_grid(
     make_policy: PolicyFactory,
-    objects: Sequence[str],
+    objects: Sequence[str | ObjectAsset],
     mass_ratios: Sequence[float],
     scale_ratios: Sequence[float],
     env_options: dict[str, Any] | None = None,
@@ -192,11 +192,12 @@ def mass_scale_grid(
 ) -> list[dict[str, Any]]:
     """The paper's robustness study: metrics over m/m0 x s/s0 (m0 = the object's mass)."""
     base = dict(env_options or {})
+    # Resolved once, before the first cell: a bad name fails at once.
+    assets = [resolve_object(name, contactdb_root=base.get("contactdb_root")) for name in objects]
     rows = []
     for mass_ratio, scale_ratio in itertools.product(mass_ratios, scale_ratios):
         per_object = {}
-        for name in objects:
-            asset = resolve_object(name, contactdb_root=base.get("contactdb_root"))
+        for asset in assets:
             options = {**base, "mass": asset.mass * mass_ratio, "scale": asset.scale * scale_ratio}
             result = evaluate(make_policy, [asset], options, config, progress=progress)
             per_object.update(result["per_object"])
