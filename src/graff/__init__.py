@@ -22,7 +22,7 @@ if ENV_ID not in gym.registry:
     gym.register(
         id=ENV_ID,
         entry_point="graff.sim.grasp_env:GraspEnv",
-        max_episode_steps=200,
+        max_episode_steps=200,  # graff.sim.task.EPISODE_STEPS (not imported: keeps import light)
     )
 
 __all__ = ["ENV_ID", "__version__"]

@@ -66,23 +66,29 @@ def _env_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepper:
 
 def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepper:
     """Bare ``mj_step`` x frame skip on the env's model, from the env's reset state, with the
-    controls the same actions command (the linear map onto each actuator's range)."""
+    controls the same actions command (absolute targets, or targets moved by each delta)."""
     base = env.unwrapped
     model, frame_skip = base.model, base.frame_skip
     low, high = model.actuator_ctrlrange.T
-    controls = low + (actions + 1.0) * 0.5 * (high - low)
     env.reset(seed=seed)
     data = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     start_state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, base.data, start_state, spec)
+    start_ctrl = base.data.ctrl.copy()
+    delta = base.config.action_mode == "delta"
+    span = base.config.action_delta * (high - low)
 
     def step(i: int) -> None:
-        data.ctrl[:] = controls[i]
+        if delta:
+            data.ctrl[:] = np.clip(data.ctrl + actions[i] * span, low, high)
+        else:
+            data.ctrl[:] = low + (actions[i] + 1.0) * 0.5 * (high - low)
         mujoco.mj_step(model, data, nstep=frame_skip)
 
     def reset() -> None:
         mujoco.mj_setState(model, data, start_state, spec)
+        data.ctrl[:] = start_ctrl
         mujoco.mj_forward(model, data)
 
     return _Stepper(step, reset)
@@ -115,6 +121,7 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
 
         adroit = gym.make("AdroitHandRelocate-v1")
     state_env = gym.make("graff/Grasp-v0", object=object_name, obs=STATE_OBS)
+    paper_env = gym.make("graff/Grasp-v0", object=object_name, obs=STATE_OBS, physics="paper")
     image_env = gym.make("graff/Grasp-v0", object=object_name, obs=("image", *STATE_OBS))
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (256, state_env.action_space.shape[0])).astype(np.float32)
@@ -122,6 +129,7 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
     rates = interleaved_rates(
         {
             "raw": _physics_stepper(state_env, actions),
+            "raw_paper": _physics_stepper(paper_env, actions),
             "state": _env_stepper(state_env, actions),
             "adroit_raw": _physics_stepper(adroit, adroit_actions),
             "adroit": _env_stepper(adroit, adroit_actions),
@@ -138,13 +146,17 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
         chunk=50,
     )
     render_ms = 1000 / image["render"]
-    for env in (state_env, image_env, adroit):
+    for env in (state_env, paper_env, image_env, adroit):
         env.close()
     raw, state = rates["raw"], rates["state"]
     return {
         "object": object_name,
         "frame_skip": state_env.unwrapped.frame_skip,
+        "physics": state_env.unwrapped.config.physics,
+        "action_mode": state_env.unwrapped.config.action_mode,
         "raw_physics_steps_per_s": raw,
+        "raw_physics_paper_steps_per_s": rates["raw_paper"],
+        "ratio_raw_vs_paper_physics": raw / rates["raw_paper"],
         "env_state_steps_per_s": state,
         "env_image_steps_per_s": image["image"],
         "rgbd_render_pass_ms": render_ms,
@@ -163,7 +175,10 @@ def format_env(r: dict[str, Any]) -> str:
     return "\n".join(
         [
             f"(a) raw mj_step x{r['frame_skip']} on the env's model : "
-            f"{r['raw_physics_steps_per_s']:9.0f} steps/s",
+            f"{r['raw_physics_steps_per_s']:9.0f} steps/s  (physics={r['physics']!r})",
+            f"    the same with physics='paper'            : "
+            f"{r['raw_physics_paper_steps_per_s']:9.0f} steps/s  "
+            f"(ratio {r['ratio_raw_vs_paper_physics']:.2f}, target >= 3)",
             f"(b) graff/Grasp-v0, state observations       : "
             f"{r['env_state_steps_per_s']:9.0f} steps/s",
             f"(c) graff/Grasp-v0, image observations       : "

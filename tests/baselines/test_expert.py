@@ -13,6 +13,7 @@ from graff.baselines.expert import ExpertConfig, ScriptedExpert
 from graff.cli import main
 from graff.evaluation.protocol import EvalConfig, run_episode
 from graff.objects.asset import ObjectAsset
+from graff.sim import task
 
 
 @pytest.fixture(scope="module")
@@ -80,16 +81,16 @@ def _episode(env: gym.Env, expert: ScriptedExpert, seed: int, yaw: float, plan=N
     obs, _ = env.reset(seed=seed, options={"yaw": yaw})
     expert.reset(plan)
     held = []
-    for _ in range(env.unwrapped.config.max_episode_steps):
+    for _ in range(task.episode_steps(env)):
         obs, _, _, _, info = env.step(expert.act(obs))
-        held.append(bool(info["success"]))
+        held.append(bool(info["held"]))
     return held, env.unwrapped.data.qpos.copy()
 
 
 def test_rehearsal_finds_a_grasp_the_ranking_misses() -> None:
-    # The mug at 38 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
+    # The mug at 300 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
     env = gym.make("graff/Grasp-v0", object="mug")
-    yaw = 180.0 * 4 / 19
+    yaw = 300.0
     untried, _ = _episode(env, ScriptedExpert(env, ExpertConfig(rehearsals=0)), 4, yaw)
     expert = ScriptedExpert(env)
     rehearsed, _ = _episode(env, expert, 4, yaw)

@@ -90,8 +90,8 @@ def test_prior_rewards_are_zero_within_threshold_and_continuous():
     assert rewards.hinge_distance_penalty(0.15, 0.05) == pytest.approx(-0.10)
     palm, com = np.zeros(3), np.array([0.0, 0.3, 0.4])
     assert rewards.com_reward(palm, com, 0.05) == pytest.approx(-0.45)
-    assert rewards.success_reward(True, True) == 1.0
-    assert rewards.success_reward(True, False) == rewards.success_reward(False, True) == 0.0
+    assert rewards.success_reward(True) == 1.0
+    assert rewards.success_reward(False) == 0.0
 
 
 def test_farthest_point_sampling_spreads_points():

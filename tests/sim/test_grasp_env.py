@@ -85,9 +85,8 @@ def test_arm_servo_tracks_commanded_position(block):
     unwrapped = env.unwrapped
     ctrl = unwrapped.data.ctrl.copy()
     ctrl[1] = 0.1  # ARTy: raise the hand 10 cm
-    action = unwrapped.action_for_ctrl(ctrl)
     for _ in range(100):
-        env.step(action)
+        env.step(unwrapped.action_for_ctrl(ctrl))  # delta mode: the target moves in steps
     assert unwrapped.data.qpos[1] == pytest.approx(0.1, abs=0.005)
 
 
@@ -117,23 +116,6 @@ def test_force_lift_registers_lifted_without_grab(block):
     assert info["lifted"] and not info["grabbed"] and not info["success"]
     assert info["object_table_contacts"] == 0
     assert info["reward_success"] == 0.0
-
-
-def test_contacts_are_classified(block):
-    env = make(block)
-    env.reset(seed=0, options={"yaw": 0.0})
-    unwrapped = env.unwrapped
-    data = unwrapped.data
-    # Teleport the block up against the index fingertip, off the table.
-    tip = data.site("S_fftip").xpos.copy()
-    adr = unwrapped._world.object_qpos
-    data.qpos[adr : adr + 3] = tip - np.array([0.0, 0.0, 0.125])
-    data.qvel[:] = 0
-    mujoco.mj_forward(unwrapped.model, data)
-    state = unwrapped._measure(track=False)
-    assert state.hand_object_contacts > 0 and state.grabbed
-    assert state.object_table_contacts == 0
-    assert state.lifted
 
 
 def test_same_seed_same_trajectory(block):
@@ -227,13 +209,17 @@ def test_pixel_noise_is_bounded(block):
     assert np.array_equal(noisy["image"][..., 4], clean["image"][..., 4])
 
 
-def test_instability_ends_the_episode_cleanly(block):
+def test_instability_truncates_the_episode_and_keeps_the_prior_penalty(block):
     env = make(block)
     obs, _ = env.reset(seed=0)
     unwrapped = env.unwrapped
+    _, before, _, _, _ = env.step(unwrapped.hold_action())
+    assert before < 0  # the affordance penalty, far from the region
     unwrapped.data.qvel[:] = 1e12  # blow the simulation up
-    obs, reward, terminated, _, info = env.step(unwrapped.hold_action())
-    assert terminated and info["unstable"] and reward == 0.0
+    obs, reward, terminated, truncated, info = env.step(unwrapped.hold_action())
+    assert truncated and not terminated and info["unstable"]
+    assert reward == pytest.approx(before, rel=0.05)  # no escape from the penalty
+    assert info["reward_success"] == 0.0 and not info["held"]
     assert all(np.isfinite(v).all() for v in obs.values())
     assert unwrapped.unstable_count == 1
     obs, _ = env.reset(seed=1)
@@ -251,8 +237,8 @@ def test_a_mujoco_fatal_error_ends_the_episode_as_unstable(block, monkeypatch):
         raise mujoco.FatalError("mj_stackAlloc: out of memory")
 
     monkeypatch.setattr(mujoco, "mj_step", overflow)
-    _, reward, terminated, _, info = env.step(unwrapped.hold_action())
-    assert terminated and info["unstable"] and reward == 0.0
+    _, reward, terminated, truncated, info = env.step(unwrapped.hold_action())
+    assert truncated and not terminated and info["unstable"] and reward <= 0.0
     assert unwrapped.unstable_count == 1
     assert unwrapped.perturb("+x", force=1.0, steps=5) == {"held": False, "held_steps": 0}
 

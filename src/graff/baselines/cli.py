@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
 from graff.evaluation import metrics
+from graff.sim.cli import add_task_options, task_options
 
 if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
@@ -69,6 +70,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"functionality distance threshold in m (default: {metrics.FUNCTIONAL_DISTANCE_M})",
     )
     run.add_argument("--no-stability", action="store_true", help="skip the stability test (faster)")
+    add_task_options(run)
+    run.add_argument(
+        "--stability-protocol",
+        choices=metrics.STABILITY_PROTOCOLS,
+        default="frozen",
+        help="frozen: controls held, each push from the end state (the paper's text); "
+        "policy: the policy acts through the six pushes in turn (the authors' code)",
+    )
     run.add_argument(
         "--rehearsals",
         type=int,
@@ -111,8 +120,10 @@ def _run(args: argparse.Namespace) -> int:
         force=args.force,
         functional_threshold=args.functional_threshold,
         stability=not args.no_stability,
+        stability_protocol=args.stability_protocol,
     )
     options: dict[str, Any] = {} if args.mass is None else {"mass": args.mass}
+    options.update(task_options(args))
     result = {
         "policy": "expert",
         "expert": {"rehearsals": expert.rehearsals},

@@ -38,8 +38,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from graff.evaluation import metrics
-from graff.sim import entities
+from graff.sim import entities, task
 
 ARM_JOINTS = ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz", "WRJ1", "WRJ0")
 """Joints the inverse kinematics moves: the 6-DoF arm and the 2-DoF wrist."""
@@ -493,6 +492,7 @@ class ScriptedExpert:
         if base.model is not self._model:
             self._bind(base.model)
         assert self._ik is not None and self._hand is not None
+        self._episode_steps = task.episode_steps(self.env)
         if plan is None:
             candidates = grasp_candidates(self.env, self.config, self._hand)
             rehearsed = candidates[: self.config.rehearsals]
@@ -524,10 +524,10 @@ class ScriptedExpert:
         mujoco.mj_forward(scene.model, scene.data)
         actor.reset(plan)
         # The evaluation's criterion: held for the last HOLD_STEPS steps.
-        steps = scene.config.max_episode_steps
+        steps = self._episode_steps
         for t in range(steps):
-            _, _, terminated, _, info = scene.step(actor.act())
-            if terminated or (t >= steps - metrics.HOLD_STEPS and not info["success"]):
+            _, _, terminated, truncated, info = scene.step(actor.act())
+            if terminated or truncated or (t >= steps - task.HOLD_STEPS and not info["held"]):
                 return False
         return True
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from graff.evaluation import metrics
+from graff.sim.cli import add_task_options, task_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -16,8 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="evaluate policies: success, stability, functionality per object",
         description=(
             "Evaluate one or more policies (run directories of graff train, 'expert' or "
-            "'random') over yaws spread evenly in [0, 180] degrees with deterministic "
-            "actions. Several runs (seeds) give mean +- std."
+            "'random') over yaws spread evenly in each object's own yaw range with "
+            "deterministic actions. Several runs (seeds) give mean +- std."
         ),
     )
     parser.add_argument("policies", nargs="+", metavar="RUN_OR_POLICY")
@@ -41,6 +42,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=metrics.PERTURBATION_FORCE_N,
         help="perturbation force (N) of the stability test",
     )
+    parser.add_argument(
+        "--stability-protocol",
+        choices=metrics.STABILITY_PROTOCOLS,
+        default="frozen",
+        help="frozen: controls held, each push from the end state (the paper's text); "
+        "policy: the policy acts through the six pushes in turn (the authors' code)",
+    )
+    parser.add_argument("--no-stability", action="store_true", help="skip the stability test")
+    add_task_options(parser)
     parser.add_argument("--out", type=Path, help="write results.json and episodes.csv here")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--no-progress", action="store_true")
@@ -107,6 +117,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         seed=args.seed,
         force=args.force,
         functional_threshold=args.functional_threshold,
+        stability=not args.no_stability,
+        stability_protocol=args.stability_protocol,
     )
     if bool(args.mass_ratios) != bool(args.scale_ratios):
         raise ValueError("give both --mass-ratios and --scale-ratios for the robustness grid")
@@ -152,7 +164,15 @@ def _eval_options(trained: dict[str, Any], args: argparse.Namespace) -> dict[str
         options["affordance_source"] = args.affordance_source
     if args.affordance_checkpoint:
         options["affordance_checkpoint"] = args.affordance_checkpoint
+    options.update(task_options(args))
     return options
+
+
+def _cell(value: float | None, width: int, digits: int = 2) -> str:
+    """A table cell; a metric that was not measured (None) shows as '-'."""
+    if value is None:
+        return f"{'-':>{width}}"
+    return f"{value:{width}.{digits}f}"
 
 
 def print_table(results: list[dict[str, Any]]) -> None:
@@ -164,7 +184,7 @@ def print_table(results: list[dict[str, Any]]) -> None:
             for row in result["grid"]:
                 print(
                     f"{row['mass_ratio']:6.2f} {row['scale_ratio']:6.2f} {row['success']:8.2f} "
-                    f"{row['stability']:9.2f} {row['functionality']:8.2f}"
+                    f"{row['stability']:9.2f} {_cell(row['functionality'], 8)}"
                 )
             continue
         print(f"{'object':<20} {'success':>8} {'stability':>9} {'function':>8} {'aff dist':>8}")
@@ -172,5 +192,5 @@ def print_table(results: list[dict[str, Any]]) -> None:
         for name, row in rows.items():
             print(
                 f"{name:<20} {row['success']:8.2f} {row['stability']:9.2f} "
-                f"{row['functionality']:8.2f} {row['final_affordance_distance']:8.3f}"
+                f"{_cell(row['functionality'], 8)} {row['final_affordance_distance']:8.3f}"
             )

@@ -1,10 +1,12 @@
 """GRAFF's three grasp metrics (Sec. IV) as small functions on an episode's record.
 
-- **Success**: the object is held off the table (hand contact, no table contact, lifted) for
-  at least the last 50 of the 200 steps.
+- **Success**: the object is held (:func:`graff.sim.task.is_held`) for the last 50 of the
+  200 steps (:func:`graff.sim.task.episode_success`).
 - **Stability**: after the episode, a force (default 1 N) pushes the object along each of
-  six orthogonal directions for 50 steps, each from the end-of-episode state; the grasp is
-  stable if it holds through all six.
+  six orthogonal directions for 50 steps; the grasp is stable if it holds through all six.
+  Two protocols (:data:`STABILITY_PROTOCOLS`): ``frozen`` (the paper's text: controls held,
+  each push from the end-of-episode state) and ``policy`` (the authors' code: the policy
+  keeps acting, the six pushes one after another).
 - **Functionality**: a successful grasp whose hand points lie within a Chamfer-distance
   threshold of the ground-truth affordance region.
 """
@@ -16,17 +18,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-HOLD_STEPS = 50
+from graff.sim.task import HOLD_STEPS, episode_success
+
 PERTURBATION_FORCE_N = 1.0
 PERTURBATION_STEPS = 50
 FUNCTIONAL_DISTANCE_M = 0.06
 """Default Chamfer-distance threshold (m) of the functionality metric (configurable)."""
 
 
+STABILITY_PROTOCOLS = ("frozen", "policy")
+
+
 def grasp_success(held: Sequence[bool], hold_steps: int = HOLD_STEPS) -> bool:
     """True when the last ``hold_steps`` entries of the per-step ``held`` flags are all True."""
-    held = list(held)
-    return len(held) >= hold_steps and all(held[-hold_steps:])
+    return episode_success(held, hold_steps)
 
 
 def grasp_functional(success: bool, affordance_distance: float, threshold: float) -> bool:
@@ -59,11 +64,11 @@ class EpisodeOutcome:
         return row
 
 
-def summarise(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
+def summarise(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float | None]:
     """Rates over episodes.
 
     ``success`` and ``stability`` are shares of all episodes; ``functionality`` is the share
-    of successful grasps that are functional (0 when none succeeded), and
+    of successful grasps that are functional (None, not measured, when none succeeded), and
     ``functional_grasps`` the share of all episodes that are functional grasps.
     """
     n = len(outcomes)
@@ -76,7 +81,7 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
         "episodes": n,
         "success": successes / n,
         "stability": sum(o.stable for o in outcomes) / n,
-        "functionality": functional / successes if successes else 0.0,
+        "functionality": functional / successes if successes else None,
         "functional_grasps": functional / n,
         "final_affordance_distance": _nanmean(distances),
         "unstable": sum(o.unstable for o in outcomes) / n,

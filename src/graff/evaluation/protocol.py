@@ -1,7 +1,8 @@
 """The evaluation protocol (GRAFF, Sec. IV), for any policy: learned, scripted or random.
 
-Per object: ``episodes`` episodes with yaws spread evenly over [0°, 180°], deterministic
-actions, then success, stability and functionality (see :mod:`graff.evaluation.metrics`).
+Per object: ``episodes`` episodes with yaws spread evenly over the object's own yaw range
+(or the ``yaw_range_deg`` override), deterministic actions, then success, stability and
+functionality (see :mod:`graff.evaluation.metrics`).
 Conditions are environment options: noisy sensing/actuation (``noise="paper"``), a mass x
 scale grid, novel objects with the ``predicted`` affordance source.
 """
@@ -26,6 +27,7 @@ from graff.evaluation import metrics
 from graff.io import atomic_write, write_json
 from graff.objects.asset import ObjectAsset
 from graff.objects.registry import resolve_object
+from graff.sim import task
 from graff.sim.video import FunctionPolicy, Policy
 
 logger = logging.getLogger(__name__)
@@ -45,10 +47,18 @@ class EvalConfig:
     perturb_steps: int = metrics.PERTURBATION_STEPS
     functional_threshold: float = metrics.FUNCTIONAL_DISTANCE_M
     stability: bool = True
+    stability_protocol: str = "frozen"
+    """``frozen`` (controls held, each push from the end state: the paper's text) or
+    ``policy`` (the policy keeps acting through the six pushes in turn: the authors' code)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.stability_protocol not in metrics.STABILITY_PROTOCOLS:
+            allowed = ", ".join(metrics.STABILITY_PROTOCOLS)
+            raise ValueError(
+                f"unknown stability_protocol {self.stability_protocol!r}; allowed: {allowed}"
+            )
         if self.force < 0 or self.perturb_steps < 1 or self.hold_steps < 1:
             raise ValueError("force must be >= 0; perturb_steps and hold_steps >= 1")
 
@@ -71,14 +81,19 @@ def run_episode(
     total, done = 0.0, False
     while not done:
         obs, reward, terminated, truncated, info = env.step(policy.act(obs))
-        held.append(bool(info["success"]))
+        held.append(bool(info["held"]))
         total += float(reward)
         done = terminated or truncated
-    success = metrics.grasp_success(held, config.hold_steps)
-    stable = (
-        success and config.stability and stability_test(env, config.force, config.perturb_steps)
-    )
-    streak = next((i for i, h in enumerate(reversed(held)) if not h), len(held))
+    success = metrics.grasp_success(held, config.hold_steps) and not info["unstable"]
+    stable = False
+    if success and config.stability:
+        if config.stability_protocol == "policy":
+            stable = stability_test_with_policy(
+                env, policy, obs, config.force, config.perturb_steps
+            )
+        else:
+            stable = stability_test(env, config.force, config.perturb_steps)
+    streak = task.held_streak(held)
     return metrics.EpisodeOutcome(
         object=info["object"],
         yaw=float(yaw),
@@ -95,8 +110,27 @@ def run_episode(
     )
 
 
+def stability_test_with_policy(
+    env: gym.Env, policy: Policy, obs: dict[str, np.ndarray], force: float, steps: int
+) -> bool:
+    """Push the held object along each of the six axes in turn while the policy keeps acting
+    (the authors' protocol); stable if it stays held through all six pushes."""
+    unwrapped = env.unwrapped
+    try:
+        for direction in range(6):
+            unwrapped.apply_force(direction, force)
+            for _ in range(steps):
+                obs, _, _, _, info = unwrapped.step(policy.act(obs))
+                if info["unstable"] or not info["held"]:
+                    return False
+        return True
+    finally:
+        unwrapped.apply_force(0, 0.0)
+
+
 def stability_test(env: gym.Env, force: float, steps: int) -> bool:
-    """Push the held object along each of the six axes, each from the same state."""
+    """Push the held object along each of the six axes, each from the same state, controls
+    held (the paper's protocol)."""
     unwrapped = env.unwrapped
     model, data = unwrapped.model, unwrapped.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -129,7 +163,6 @@ def evaluate(
     """
     config = config or EvalConfig()
     env_options = {k: v for k, v in (env_options or {}).items() if k != "object"}
-    yaws = evenly_spread_yaws(config.episodes)
     # Resolve every object first: a misspelt fifth object fails now, not after four objects.
     root = env_options.get("contactdb_root")
     assets = [resolve_object(name, contactdb_root=root) for name in objects]
@@ -140,6 +173,7 @@ def evaluate(
     for asset in assets:
         env = gym.make("graff/Grasp-v0", object=asset, **env_options)
         policy = make_policy(env)
+        yaws = evenly_spread_yaws(config.episodes, *env.unwrapped.yaw_range)
         outcomes = []
         for k, yaw in enumerate(yaws):
             outcomes.append(run_episode(env, policy, config.seed + k, yaw, config))
@@ -157,28 +191,38 @@ def evaluate(
     }
 
 
-def mean_over(rows: Sequence[dict[str, float]] | Any) -> dict[str, float]:
-    """Key-wise mean of metric dicts (episode counts are summed)."""
+def mean_over(rows: Sequence[dict[str, float | None]] | Any) -> dict[str, float | None]:
+    """Key-wise mean of metric dicts (episode counts are summed; a metric that was not
+    measured, None, is left out of its mean, and is None where no row measured it)."""
     rows = list(rows)
     if not rows:
         return {}
-    out = {}
+    out: dict[str, float | None] = {}
     for key in rows[0]:
         values = [r[key] for r in rows]
-        out[key] = float(np.sum(values)) if key == "episodes" else float(np.nanmean(values))
+        if key == "episodes":
+            out[key] = float(np.sum(values))
+            continue
+        measured = [float(v) for v in values if v is not None and np.isfinite(v)]
+        if key == "functionality":
+            out[key] = float(np.mean(measured)) if measured else None
+        else:
+            out[key] = float(np.mean(measured)) if measured else float("nan")
     return out
 
 
 def mean_and_std_over_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Mean and standard deviation over several runs (seeds) of each mean metric."""
     keys = [k for k in results[0]["mean"] if k != "episodes"]
-    return {
-        key: {
-            "mean": float(np.mean([r["mean"][key] for r in results])),
-            "std": float(np.std([r["mean"][key] for r in results])),
-        }
-        for key in keys
-    }
+    out = {}
+    for key in keys:
+        values = [r["mean"][key] for r in results if r["mean"][key] is not None]
+        out[key] = (
+            {"mean": float(np.mean(values)), "std": float(np.std(values))}
+            if values
+            else {"mean": None, "std": None}
+        )
+    return out
 
 
 def mass_scale_grid(

@@ -41,7 +41,8 @@ def read_results(out: Path) -> list[dict[str, Any]]:
         rows = list(csv.DictReader(f))
     for row in rows:
         for key in (*METRICS, "final_affordance_distance", "episodes"):
-            row[key] = float(row[key])
+            # A metric that was not measured (functionality over no success) is empty: NaN.
+            row[key] = float(row[key]) if row[key] not in ("", "None") else float("nan")
         row["seed"] = int(row["seed"])
     return rows
 
@@ -55,10 +56,27 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str], dict[str
     for key, seeds in per_seed.items():
         stats = {}
         for metric in (*METRICS, "final_affordance_distance"):
-            means = [np.mean([r[metric] for r in group]) for group in seeds.values()]
-            stats[metric] = (float(np.mean(means)), float(np.std(means)), len(means))
+            means = [_nanmean([r[metric] for r in group]) for group in seeds.values()]
+            stats[metric] = (_nanmean(means), _nanstd(means), len(means))
         table[key] = stats
     return table
+
+
+def _nanmean(values: list[float]) -> float:
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
+
+
+def _nanstd(values: list[float]) -> float:
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.std(finite)) if finite else float("nan")
+
+
+def percent_cell(mean: float, std: float) -> str:
+    """``mean ± std`` in percent, or '-' for a metric that was not measured."""
+    if not np.isfinite(mean):
+        return "-"
+    return f"{100 * mean:.1f} ± {100 * std:.1f}"
 
 
 # ----------------------------------------------------------------- figures
@@ -262,7 +280,7 @@ def write_report(
         "|---|---|---|---|---|---|---|---|",
     ]
     for (method, condition, split), stats in sorted(table.items()):
-        cells = [f"{100 * stats[m][0]:.1f} ± {100 * stats[m][1]:.1f}" for m in METRICS]
+        cells = [percent_cell(stats[m][0], stats[m][1]) for m in METRICS]
         dist = stats["final_affordance_distance"]
         lines.append(
             f"| {method} | {condition} | {split} | {' | '.join(cells)} | "

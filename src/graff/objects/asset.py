@@ -31,6 +31,17 @@ AFFORDANCE_THRESHOLD = 0.5
 
 FORMAT_VERSION = 1
 
+DEFAULT_YAW_RANGE_DEG = (0.0, 180.0)
+"""Yaw range of an object that says nothing of which side faces the hand (imported meshes)."""
+HAND_SIDE_XY = (0.0, -1.0)
+"""Unit direction in the scene's xy plane from the object towards the hand: the scene's
+convention, which yaw ranges that turn a functional part to the hand refer to."""
+FRONT_XY = (1.0, 0.0)
+"""Object-frame direction of a built-in object's functional part ("front")."""
+FRONT_YAW_RANGE_DEG = (180.0, 360.0)
+"""Yaws that turn :data:`FRONT_XY` towards the hand's side (yaw 270 points it at the hand);
+the authors' range for most ContactDB objects."""
+
 Split = Literal["seen", "novel"]
 SPLITS: tuple[str, ...] = ("seen", "novel")
 
@@ -56,6 +67,9 @@ class ObjectAsset:
         scale: default uniform scale applied in simulation.
         source: where it came from: ``"builtin"``, ``"contactdb"``, ``"mesh"``, ...
         metadata: free-form JSON-serialisable provenance (generator seed, file hash, ...).
+        yaw_range_deg: (low, high) yaws in degrees about the vertical that an episode
+            starts from; chosen so that the functional part faces the hand
+            (:data:`HAND_SIDE_XY`) where the object has one.
     """
 
     name: str
@@ -69,8 +83,10 @@ class ObjectAsset:
     scale: float = 1.0
     source: str = "builtin"
     metadata: dict = field(default_factory=dict)
+    yaw_range_deg: tuple[float, float] = DEFAULT_YAW_RANGE_DEG
 
     def __post_init__(self) -> None:
+        self.yaw_range_deg = (float(self.yaw_range_deg[0]), float(self.yaw_range_deg[1]))
         # Vertices are kept float32-representable, the precision of PLY files, so that
         # save -> load is bit-exact (1e-8 m is far below any physical tolerance).
         self.visual = _float32_exact(self.visual)
@@ -113,6 +129,10 @@ class ObjectAsset:
             raise AssetError(f"{where}: mass must be a positive number of kg, got {self.mass}")
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise AssetError(f"{where}: scale must be positive, got {self.scale}")
+        try:
+            check_yaw_range(self.yaw_range_deg)
+        except AssetError as err:
+            raise AssetError(f"{where}: {err}") from None
 
     # ------------------------------------------------------------- affordance
     @property
@@ -156,6 +176,7 @@ class ObjectAsset:
             "mass": self.mass,
             "scale": self.scale,
             "extents_m": [round(float(e), 4) for e in self.extents],
+            "yaw_range_deg": list(self.yaw_range_deg),
         }
 
     # ------------------------------------------------------------------ I/O
@@ -182,6 +203,7 @@ class ObjectAsset:
             "source": self.source,
             "mass": self.mass,
             "scale": self.scale,
+            "yaw_range_deg": list(self.yaw_range_deg),
             "pieces": [f"pieces/{k}.ply" for k in range(len(self.pieces))],
             "contact_map": "contact.npy" if self.contact is not None else None,
             "functional": "functional.npy" if self.functional is not None else None,
@@ -225,12 +247,51 @@ class ObjectAsset:
                 scale=float(meta.get("scale", 1.0)),
                 source=meta.get("source", "exported"),
                 metadata=meta.get("metadata", {}),
+                yaw_range_deg=tuple(meta.get("yaw_range_deg", DEFAULT_YAW_RANGE_DEG)),
             )
         except AssetError as err:
             raise AssetError(f"{folder}: {err}") from err
 
 
 # ---------------------------------------------------------------------- helpers
+def check_yaw_range(yaw_range: tuple[float, float] | list[float]) -> None:
+    """Raise :class:`AssetError` unless ``yaw_range`` is (low, high) in [0, 360], low < high."""
+    values = tuple(yaw_range)
+    if len(values) != 2 or not all(np.isfinite(v) for v in values):
+        raise AssetError(f"yaw range must be two finite numbers (low, high), got {values!r}")
+    lo, hi = values
+    if not (0.0 <= lo < hi <= 360.0):
+        raise AssetError(
+            f"yaw range must satisfy 0 <= low < high <= 360 degrees, got ({lo:g}, {hi:g})"
+        )
+
+
+def affordance_direction(asset: ObjectAsset) -> np.ndarray | None:
+    """Unit xy direction from the object's centre of mass to its affordance region's
+    centroid (object frame), or None without a contact map or with a region centred on it."""
+    points = asset.affordance_points
+    if len(points) == 0:
+        return None
+    volumes = np.array([piece.volume for piece in asset.pieces])
+    centres = np.array([piece.center_mass for piece in asset.pieces])
+    com = (volumes[:, None] * centres).sum(axis=0) / volumes.sum()
+    offset = points[:, :2].mean(axis=0) - com[:2]
+    norm = float(np.linalg.norm(offset))
+    return offset / norm if norm > 1e-4 else None
+
+
+def faces_hand(asset: ObjectAsset, yaw_deg: float) -> float:
+    """Cosine of the angle between the affordance direction at ``yaw_deg`` and the hand's
+    side (:data:`HAND_SIDE_XY`): above 0 when the functional part faces the hand; 1 without
+    a direction."""
+    direction = affordance_direction(asset)
+    if direction is None:
+        return 1.0
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    turned = np.array([c * direction[0] - s * direction[1], s * direction[0] + c * direction[1]])
+    return float(turned @ np.asarray(HAND_SIDE_XY))
+
+
 def check_mesh(mesh: trimesh.Trimesh, what: str, require_watertight: bool) -> None:
     """Raise :class:`AssetError` if ``mesh`` has no faces, non-finite or degenerate geometry."""
     if not isinstance(mesh, trimesh.Trimesh):

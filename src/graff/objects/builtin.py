@@ -20,7 +20,7 @@ from trimesh.transformations import rotation_matrix
 
 from graff.objects.asset import ObjectAsset, Split
 from graff.objects.contact import make_contact_fn
-from graff.objects.parts import Part, assemble, box, cylinder, hull, place
+from graff.objects.parts import Part, assemble, box, cylinder, hull, place, turn_to_front
 from graff.objects.shapes import (
     along_x,
     arc_handle,
@@ -593,6 +593,8 @@ def make_builtin(category: str, seed: int = 0, n_participants: int = 50) -> Obje
     """Generate one instance of a built-in category.
 
     The seed draws the proportions and the simulated participants' grasps; the asset is
+    turned so its affordance region faces +x, with the yaw range that turns it to the hand
+    (:func:`~graff.objects.parts.turn_to_front`); it is
     named ``category`` for seed 0 and ``f"{category}-{seed}"`` otherwise. Its metadata
     records the seed, the drawn parameters, the colour and the functional parts. Raises
     :class:`UnknownCategoryError` (a KeyError and a ValueError) for an unknown category.
@@ -613,7 +615,7 @@ def make_builtin(category: str, seed: int = 0, n_participants: int = 50) -> Obje
         "functional_parts": sorted({part.name for part in parts if part.functional}),
         "contact_participants": n_participants,
     }
-    return assemble(
+    asset = assemble(
         name=category if seed == 0 else f"{category}-{seed}",
         category=category,
         split=spec.split,
@@ -621,3 +623,4 @@ def make_builtin(category: str, seed: int = 0, n_participants: int = 50) -> Obje
         contact=make_contact_fn(rng, n_participants),
         metadata=metadata,
     )
+    return turn_to_front(asset)

@@ -39,7 +39,7 @@ import trimesh
 from scipy.spatial import cKDTree
 from trimesh.transformations import euler_matrix, translation_matrix
 
-from graff.objects.asset import AssetError, ObjectAsset, load_mesh
+from graff.objects.asset import FRONT_YAW_RANGE_DEG, AssetError, ObjectAsset, load_mesh
 from graff.objects.mesh_import import convex_piece
 from graff.objects.parts import VISUAL_EDGE, Part, rest_offset
 from graff.objects.shapes import settle
@@ -61,6 +61,14 @@ suit the broadly held apple and door knob, narrower ones the cup's fingertip spo
 contact points are only a rough proxy for the scanned maps."""
 
 _REQUIRED_KEYS = ("scale", "pieces", "contact_points")
+
+
+BACK_YAW_RANGE_DEG = (0.0, 180.0)
+AUTHORS_YAW_RANGES_DEG: dict[str, tuple[float, float]] = {
+    name: BACK_YAW_RANGE_DEG for name in ("cell_phone", "stapler", "teapot", "toothpaste")
+}
+"""The authors' "front semicircle" yaw ranges (their released env): 180-360 degrees for
+every ContactDB object except these four, which use 0-180."""
 
 
 def default_contactdb_root() -> Path | None:
@@ -111,6 +119,7 @@ def load_contactdb(name: str, root: str | Path | None = None) -> ObjectAsset:
             contact=contact,
             mass=1.0,
             source="contactdb",
+            yaw_range_deg=AUTHORS_YAW_RANGES_DEG.get(name, FRONT_YAW_RANGE_DEG),
             metadata={
                 "contactdb_name": name,
                 "contactdb_scale": source.scale,

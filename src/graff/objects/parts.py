@@ -12,13 +12,19 @@ Concave shapes (a mug's interior, a pan's dish) are built from several convex pa
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
 from trimesh.transformations import rotation_matrix, translation_matrix
 
-from graff.objects.asset import AssetError, ObjectAsset
+from graff.objects.asset import (
+    FRONT_XY,
+    FRONT_YAW_RANGE_DEG,
+    AssetError,
+    ObjectAsset,
+    affordance_direction,
+)
 
 VISUAL_EDGE = 0.006
 """Longest visual-mesh edge (m): sets the contact map's resolution."""
@@ -164,6 +170,32 @@ def assemble(
         mass=mass,
         source="builtin",
         metadata=meta,
+    )
+
+
+def turn_to_front(asset: ObjectAsset) -> ObjectAsset:
+    """The asset turned about the vertical so that its affordance region's centroid lies
+    along +x (:data:`~graff.objects.asset.FRONT_XY`), footprint recentred; unchanged when
+    the region has no direction.
+
+    With the front along +x, the yaw range :data:`~graff.objects.asset.FRONT_YAW_RANGE_DEG`
+    turns the functional part towards the hand at every yaw.
+    """
+    direction = affordance_direction(asset)
+    if direction is None:
+        return replace(asset, yaw_range_deg=FRONT_YAW_RANGE_DEG)
+    angle = float(np.arctan2(FRONT_XY[1], FRONT_XY[0]) - np.arctan2(direction[1], direction[0]))
+    turn = rotation_matrix(angle, [0.0, 0.0, 1.0])
+    visual = asset.visual.copy()
+    pieces = [piece.copy() for piece in asset.pieces]
+    for mesh in (visual, *pieces):
+        mesh.apply_transform(turn)
+    shift = rest_offset(np.vstack([p.vertices for p in pieces]))
+    for mesh in (visual, *pieces):
+        mesh.apply_translation(shift)
+    metadata = {**asset.metadata, "turned_deg": round(float(np.degrees(angle)), 3)}
+    return replace(
+        asset, visual=visual, pieces=pieces, metadata=metadata, yaw_range_deg=FRONT_YAW_RANGE_DEG
     )
 
 

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from graff.policy.config import PRESETS, VARIANTS, TrainConfig
+from graff.sim.cli import add_task_options, task_options
 from graff.sim.config import OBS_STREAMS, PRIORS
 
 
@@ -32,8 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--obs",
         nargs="+",
         choices=OBS_STREAMS,
-        default=["image", "proprio", "distances"],
-        help="streams (proprio distances = fast state-only)",
+        default=None,
+        help="streams (default: the preset's; proprio distances = fast state-only)",
     )
     parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
     parser.add_argument("--steps", type=int, default=None, help="total env steps (preset's)")
@@ -46,6 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
+    add_task_options(parser)
     parser.add_argument("--out", type=Path, help="run directory (new)")
     parser.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -73,9 +75,9 @@ def _train(args: argparse.Namespace) -> int:
             prior=args.prior,
             variant=args.variant,
             objects=tuple(args.objects),
-            obs=tuple(args.obs),
+            obs=None if args.obs is None else tuple(args.obs),
             seed=args.seed,
-            env={"noise": "paper"} if args.noise else {},
+            env={**({"noise": "paper"} if args.noise else {}), **task_options(args)},
             **overrides,
         )
         model = train(config, args.out, progress=progress)

@@ -12,7 +12,7 @@ import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from graff.sim.config import PRIORS
+from graff.sim.config import PRIORS, EnvConfig
 
 VARIANTS: dict[str, dict[str, Any]] = {
     # The paper's ablations of GRAFF (Sec. IV-C), from the simplest up to the full model.
@@ -50,6 +50,13 @@ class PPOConfig:
     checkpoint_every: int = 1_000_000
     normalize_obs: bool = True
     """Running mean/std normalisation of the non-image streams (SB3's VecNormalize)."""
+    normalize_reward: bool = True
+    """Scale rewards by the running std of the discounted return (SB3's VecNormalize, as
+    the authors' code does); the learner's view only, episode statistics stay raw."""
+    network: str = "graff"
+    """``graff`` (the paper's network) or ``mlp`` (see ``graff.policy.network.NETWORKS``)."""
+    net_width: int = 512
+    """Units per layer of the ``mlp`` network's actor and critic."""
     device: str = "auto"
     torch_threads: int = 1
     """CPU threads of the learner. One keeps results identical across machines (the thread
@@ -58,6 +65,22 @@ class PPOConfig:
     a PPO update took 34 s with 2 threads and 3.8 s with 1."""
 
     def __post_init__(self) -> None:
+        positive = (
+            "n_envs",
+            "n_steps",
+            "n_minibatches",
+            "n_epochs",
+            "total_steps",
+            "checkpoint_every",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value > 0):
+                raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
+        if self.network not in ("graff", "mlp"):
+            raise TrainConfigError(f"unknown network {self.network!r}; allowed: graff, mlp")
+        if not self.learning_rate > 0:
+            raise TrainConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.n_workers is not None and not 1 <= self.n_workers <= self.n_envs:
             raise TrainConfigError(
                 f"n_workers must be between 1 and n_envs={self.n_envs}, got {self.n_workers}"
@@ -89,20 +112,30 @@ PRESETS: dict[str, PPOConfig] = {
         checkpoint_every=128,
         device="cpu",
     ),
-    # Sized for a 2-core CPU: minutes for ~10^5 steps with state observations. The paper's
-    # 16 envs, shared by the worker processes, so the policy acts on batches of 16: with
-    # 2 envs its forward pass and bookkeeping cost about as much as the env step itself.
+    # Sized for a 2-core CPU (choices and their measured reasons: README, "Stage II on a
+    # CPU"): 16 envs shared by the worker processes, so the policy acts on batches of 16;
+    # SB3's own MLP actor and critic of 256 units; 256 steps per env per update.
     "cpu": PPOConfig(
         learning_rate=3e-4,
         n_envs=16,
-        n_steps=128,
+        n_steps=256,
         n_minibatches=8,
-        n_epochs=4,
-        total_steps=200_000,
-        checkpoint_every=50_000,
+        n_epochs=5,
+        total_steps=2_500_000,
+        checkpoint_every=250_000,
+        network="mlp",
+        net_width=256,
         device="cpu",
     ),
 }
+
+
+PRESET_OBS: dict[str, tuple[str, ...]] = {
+    "paper": ("image", "proprio", "distances"),  # the paper's observations
+    "smoke": ("proprio", "distances"),
+    "cpu": ("proprio", "distances"),  # state only: images cost 10x per step on a CPU
+}
+"""Observation streams a preset trains on unless told otherwise."""
 
 
 @dataclass(frozen=True)
@@ -161,6 +194,8 @@ class TrainConfig:
                     raise TrainConfigError(f"unknown PPO option {name!r}")
                 ppo_overrides[name] = overrides.pop(key)
         ppo = PPOConfig(**{**asdict(PRESETS[preset]), **ppo_overrides})
+        if overrides.get("obs") is None:
+            overrides["obs"] = PRESET_OBS[preset]
         return cls(preset=preset, ppo=ppo, **overrides)
 
     def with_ppo(self, **changes: Any) -> TrainConfig:
@@ -185,4 +220,10 @@ def env_options(config: TrainConfig) -> dict[str, Any]:
         options["reward"] = reward
     options["object"] = config.objects
     options["obs"] = config.obs
+    # Recorded explicitly, so a saved policy keeps its task if the env's defaults change.
+    for name in RECORDED_TASK_OPTIONS:
+        options.setdefault(name, getattr(EnvConfig, name))
     return options
+
+
+RECORDED_TASK_OPTIONS = ("action_mode", "action_delta", "physics")

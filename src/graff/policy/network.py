@@ -62,9 +62,24 @@ class GraffExtractor(BaseFeaturesExtractor):
         return torch.cat(parts, dim=1)
 
 
-POLICY_KWARGS = {
-    "features_extractor_class": GraffExtractor,
-    "net_arch": {"pi": [HIDDEN, HIDDEN], "vf": [HIDDEN, HIDDEN]},
-    "activation_fn": nn.ReLU,
-}
+NETWORKS = ("graff", "mlp")
+"""``graff``: the paper's network (shared extractor, then actor and critic heads);
+``mlp``: SB3's own multi-input network (observations flattened, NatureCNN over an image)
+with separate actor and critic MLPs of ``width`` units, two layers each."""
+
+
+def policy_kwargs(network: str = "graff", width: int = HIDDEN) -> dict:
+    """``policy_kwargs`` for SB3's ``MultiInputPolicy`` (see :data:`NETWORKS`)."""
+    if network == "graff":
+        return {
+            "features_extractor_class": GraffExtractor,
+            "net_arch": {"pi": [HIDDEN, HIDDEN], "vf": [HIDDEN, HIDDEN]},
+            "activation_fn": nn.ReLU,
+        }
+    if network == "mlp":
+        return {"net_arch": {"pi": [width, width], "vf": [width, width]}, "activation_fn": nn.Tanh}
+    raise ValueError(f"unknown network {network!r}; allowed: {', '.join(NETWORKS)}")
+
+
+POLICY_KWARGS = policy_kwargs("graff")
 """``policy_kwargs`` for SB3's ``MultiInputPolicy``: GRAFF's extractor and heads."""

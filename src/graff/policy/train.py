@@ -38,13 +38,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 from graff.io import atomic_write, read_json, write_json
 from graff.io import versions as package_versions
 from graff.policy.config import TrainConfig, env_options
-from graff.policy.network import POLICY_KWARGS
+from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import WorkerPoolVecEnv
+from graff.sim import task
 
 logger = logging.getLogger(__name__)
 
-SUCCESS_HOLD_STEPS = 50
-"""An episode succeeds when the object is held off the table for its last 50 steps."""
+REWARD_FIELDS = tuple(f"reward_{name}" for name in task.REWARD_TERMS)
 EPISODE_FIELDS = (
     "timesteps",
     "env",
@@ -52,9 +52,7 @@ EPISODE_FIELDS = (
     "success",
     "held_steps",
     "return",
-    "reward_success",
-    "reward_affordance",
-    "reward_com",
+    *REWARD_FIELDS,
     "final_affordance_distance",
     "length",
     "unstable",
@@ -65,15 +63,15 @@ class EpisodeStats(gym.Wrapper):
     """Adds ``info["episode_stats"]`` at the end of each episode: success and term sums."""
 
     def reset(self, **kwargs):
-        self._held = 0
-        self._terms = {"reward_success": 0.0, "reward_affordance": 0.0, "reward_com": 0.0}
+        self._held: list[bool] = []
+        self._terms = dict.fromkeys(REWARD_FIELDS, 0.0)
         self._return = 0.0
         self._length = 0
         return self.env.reset(**kwargs)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._held = self._held + 1 if info["success"] else 0
+        self._held.append(bool(info["held"]))
         for key in self._terms:
             self._terms[key] += info[key]
         self._return += reward
@@ -81,8 +79,8 @@ class EpisodeStats(gym.Wrapper):
         if terminated or truncated:
             info["episode_stats"] = {
                 "object": info["object"],
-                "success": self._held >= SUCCESS_HOLD_STEPS,
-                "held_steps": self._held,
+                "success": task.episode_success(self._held) and not info["unstable"],
+                "held_steps": task.held_streak(self._held),
                 "return": self._return,
                 **self._terms,
                 "final_affordance_distance": info.get("affordance_distance", float("nan")),
@@ -122,11 +120,14 @@ def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | Non
 
 
 def normalize_observations(venv: VecEnv, config: TrainConfig) -> VecNormalize:
+    """SB3's VecNormalize: running mean/std of the non-image streams and, with
+    ``normalize_reward``, returns scaled by their running std (discounted with PPO's gamma).
+    Only the learner sees scaled rewards; episode statistics and evaluation stay raw."""
     keys = [k for k in config.obs if k != "image"]
     return VecNormalize(
         venv,
         norm_obs=config.ppo.normalize_obs and bool(keys),
-        norm_reward=False,
+        norm_reward=config.ppo.normalize_reward,
         norm_obs_keys=keys or None,
         gamma=config.ppo.gamma,
     )
@@ -162,14 +163,7 @@ class EpisodeLogger(BaseCallback):
     def _on_rollout_end(self) -> None:
         if not self._recent:
             return
-        for key in (
-            "success",
-            "held_steps",
-            "reward_success",
-            "reward_affordance",
-            "reward_com",
-            "final_affordance_distance",
-        ):
+        for key in ("success", "held_steps", *REWARD_FIELDS, "final_affordance_distance"):
             values = [float(r[key]) for r in self._recent]
             self.logger.record(f"episode/{key}", float(np.nanmean(values)))
 
@@ -259,6 +253,7 @@ def _dump_extra(extra: dict[str, Any]) -> bytes:
     state = {
         "obs_rms": normalizer.obs_rms if normalizer is not None else None,
         "ret_rms": normalizer.ret_rms if normalizer is not None else None,
+        "returns": normalizer.returns.copy() if normalizer is not None else None,
         "rng": extra["rng"],
         "num_timesteps": extra["num_timesteps"],
     }
@@ -292,7 +287,7 @@ def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
         "ent_coef": ppo.ent_coef,
         "vf_coef": ppo.vf_coef,
         "max_grad_norm": ppo.max_grad_norm,
-        "policy_kwargs": POLICY_KWARGS,
+        "policy_kwargs": policy_kwargs(ppo.network, ppo.net_width),
         "tensorboard_log": None if run is None else str(run / "tb"),
         "seed": config.seed,
         "device": ppo.device,
@@ -348,6 +343,8 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     if state["obs_rms"] is not None:
         venv.obs_rms = state["obs_rms"]
         venv.ret_rms = state["ret_rms"]
+    if state.get("returns") is not None:
+        venv.returns = state["returns"]
     model = PPO.load(
         model_path, env=venv, device=config.ppo.device, tensorboard_log=str(run / "tb")
     )

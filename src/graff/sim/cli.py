@@ -37,6 +37,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     video.set_defaults(func=_video)
 
 
+def add_task_options(parser: argparse.ArgumentParser) -> None:
+    """``--action-mode``, ``--physics`` and ``--yaw-range``: the task options of the env
+    (unset: the env's defaults, or for a trained policy the options it was trained with)."""
+    from graff.sim.config import ACTION_MODES, PHYSICS
+
+    parser.add_argument(
+        "--action-mode", choices=ACTION_MODES, default=None, help="delta or absolute targets"
+    )
+    parser.add_argument(
+        "--physics", choices=PHYSICS, default=None, help="solver settings: fast or paper"
+    )
+    parser.add_argument(
+        "--yaw-range",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LOW", "HIGH"),
+        help="reset yaw range in degrees (default: each object's own)",
+    )
+
+
+def task_options(args: argparse.Namespace) -> dict:
+    """The env options given by :func:`add_task_options`' flags (only those set)."""
+    options: dict = {}
+    if args.action_mode is not None:
+        options["action_mode"] = args.action_mode
+    if args.physics is not None:
+        options["physics"] = args.physics
+    if args.yaw_range is not None:
+        options["yaw_range_deg"] = tuple(args.yaw_range)
+    return options
+
+
 def _add_env_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--object", default="mug", help="object name, contactdb:NAME or a path")
     parser.add_argument("--prior", default="graff", help="graff, com or none")
@@ -46,6 +79,7 @@ def _add_env_args(parser: argparse.ArgumentParser) -> None:
         default=["proprio", "distances"],
         help="observation streams: image proprio distances",
     )
+    add_task_options(parser)
 
 
 def _make_env(args: argparse.Namespace, render_mode: str | None = None):
@@ -59,6 +93,7 @@ def _make_env(args: argparse.Namespace, render_mode: str | None = None):
         prior=args.prior,
         obs=tuple(args.obs),
         render_mode=render_mode,
+        **task_options(args),
     )
 
 

@@ -9,13 +9,20 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 
-from graff.objects.asset import ObjectAsset
+from graff.objects.asset import AssetError, ObjectAsset, check_yaw_range
 
 PRIORS = ("graff", "com", "none")
 """Which prior guides the policy: affordances (GRAFF), object centre of mass, or nothing."""
 
 OBS_STREAMS = ("image", "proprio", "distances")
 AFFORDANCE_SOURCES = ("ground_truth", "predicted")
+ACTION_MODES = ("delta", "absolute")
+"""``delta``: each action moves the actuators' position targets by up to ``action_delta`` of
+their control range per step (the paper's "delta angles"); ``absolute``: each action is the
+target itself, mapped linearly onto the control range (the authors' released code)."""
+PHYSICS = ("fast", "paper")
+"""``fast``: elliptic friction cones with a high impedance ratio and no noslip solver;
+``paper``: Adroit's own solver settings (pyramidal cones, 20 noslip iterations)."""
 
 
 class ConfigError(ValueError):
@@ -79,12 +86,17 @@ class EnvConfig:
         obs: observation streams, a subset of ``("image", "proprio", "distances")``.
         prior: ``"graff"`` (affordance inputs and reward), ``"com"`` or ``"none"``.
         affordance_source: ``"ground_truth"`` or ``"predicted"`` (needs ``affordance_checkpoint``).
+        yaw_range_deg: (low, high) yaw range in degrees for reset, overriding each object's
+            own range (``None``: the object's, which turns its functional part to the hand).
+        action_mode: ``"delta"`` or ``"absolute"`` (see :data:`ACTION_MODES`).
+        action_delta: in ``delta`` mode, the largest target change per step, as a fraction
+            of each actuator's control range.
+        physics: solver settings, ``"fast"`` or ``"paper"`` (see :data:`PHYSICS`).
         image_size: (height, width) of the egocentric image.
         num_hand_points: M, fixed at 10 by the hand (5 tips, 4 proximal phalanges, palm).
         num_affordance_points: N, points sampled from the affordance region.
         distance_threshold: the prior reward is zero within this distance (m).
         lift_height: the object counts as lifted this far above its rest height (m).
-        max_episode_steps: 200 steps of 10 ms.
     """
 
     object: str | ObjectAsset | tuple[str | ObjectAsset, ...] = "mug"
@@ -95,11 +107,13 @@ class EnvConfig:
     contactdb_root: str | None = None
     mass: float | None = None
     scale: float | None = None
-    yaw_range_deg: tuple[float, float] = (0.0, 180.0)
+    yaw_range_deg: tuple[float, float] | None = None
+    action_mode: str = "delta"
+    action_delta: float = 0.03
+    physics: str = "fast"
     image_size: tuple[int, int] = (128, 128)
     frame_skip: int = 5
     timestep: float = 0.002
-    max_episode_steps: int = 200
     num_hand_points: int = 10
     num_affordance_points: int = 20
     distance_threshold: float = 0.05
@@ -122,6 +136,8 @@ class EnvConfig:
         elif self.noise is None or self.noise is False:
             object.__setattr__(self, "noise", NoiseConfig())
         object.__setattr__(self, "image_size", tuple(self.image_size))
+        if self.yaw_range_deg is not None:
+            object.__setattr__(self, "yaw_range_deg", tuple(self.yaw_range_deg))
         self.validate()
 
     def validate(self) -> None:
@@ -146,12 +162,21 @@ class EnvConfig:
         height, width = self.image_size
         if not (16 <= height <= 2048 and 16 <= width <= 2048):
             raise ConfigError(f"image_size must be within 16..2048 pixels, got {self.image_size}")
-        lo, hi = self.yaw_range_deg
-        if not (lo <= hi):
-            raise ConfigError(f"yaw_range_deg must be (low, high) with low <= high, got {(lo, hi)}")
+        if self.yaw_range_deg is not None:
+            try:
+                check_yaw_range(self.yaw_range_deg)
+            except AssetError as err:
+                raise ConfigError(str(err)) from None
+        if self.action_mode not in ACTION_MODES:
+            raise ConfigError(
+                f"unknown action_mode {self.action_mode!r}; allowed: {', '.join(ACTION_MODES)}"
+            )
+        if not 0 < self.action_delta <= 1:
+            raise ConfigError(f"action_delta must be in (0, 1], got {self.action_delta}")
+        if self.physics not in PHYSICS:
+            raise ConfigError(f"unknown physics {self.physics!r}; allowed: {', '.join(PHYSICS)}")
         positive_ints = {
             "frame_skip": self.frame_skip,
-            "max_episode_steps": self.max_episode_steps,
             "num_affordance_points": self.num_affordance_points,
         }
         for name, value in positive_ints.items():

@@ -309,8 +309,44 @@ def configure_rendering(spec: mujoco.MjSpec, render: RenderSettings) -> None:
             material.reflectance = 0.0
 
 
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """Constraint-solver settings of the scene (see ``graff.sim.config.PHYSICS``)."""
+
+    cone: mujoco.mjtCone
+    impratio: float
+    iterations: int
+    noslip_iterations: int
+
+
+PHYSICS_SETTINGS: dict[str, PhysicsSettings] = {
+    # Adroit's own options (adroit_assets.xml): pyramidal cones, 20 noslip iterations.
+    "paper": PhysicsSettings(
+        cone=mujoco.mjtCone.mjCONE_PYRAMIDAL, impratio=1.0, iterations=20, noslip_iterations=20
+    ),
+    # Elliptic cones with a high impedance ratio resist slip in the main solver, so the
+    # costly noslip pass can go (MuJoCo Warp has none either).
+    "fast": PhysicsSettings(
+        cone=mujoco.mjtCone.mjCONE_ELLIPTIC, impratio=10.0, iterations=20, noslip_iterations=0
+    ),
+}
+
+
+def configure_physics(spec: mujoco.MjSpec, physics: str) -> None:
+    """Apply one of :data:`PHYSICS_SETTINGS` to the spec's solver options."""
+    settings = PHYSICS_SETTINGS[physics]
+    spec.option.cone = settings.cone
+    spec.option.impratio = settings.impratio
+    spec.option.iterations = settings.iterations
+    spec.option.noslip_iterations = settings.noslip_iterations
+
+
 def build_grasp_spec(
-    asset: ObjectAsset, mass: float, scale: float, render: RenderSettings | None = None
+    asset: ObjectAsset,
+    mass: float,
+    scale: float,
+    render: RenderSettings | None = None,
+    physics: str = "fast",
 ) -> mujoco.MjSpec:
     """The full grasping scene: Adroit hand and arm, table, one object, cameras."""
     spec = load_adroit_spec()
@@ -321,6 +357,7 @@ def build_grasp_spec(
     spec.nconmax, spec.njmax, spec.memory = -1, -1, ARENA_BYTES
     # Implicit integration of the servos' velocity feedback keeps stiff position control stable.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    configure_physics(spec, physics)
     add_floor(spec)
     add_table(spec)
     add_object(spec, asset, mass=mass, scale=scale)

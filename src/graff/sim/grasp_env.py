@@ -28,7 +28,7 @@ import numpy as np
 from gymnasium import spaces
 
 from graff.objects.asset import ObjectAsset
-from graff.sim import entities, rewards
+from graff.sim import entities, rewards, task
 from graff.sim.affordance_points import (
     AffordanceSource,
     GroundTruthSource,
@@ -48,8 +48,19 @@ FALL_HEIGHT_M = -0.05
 """``info["fell"]``: the object's centre is below this (knocked off the table). The episode
 goes on to its 200 steps: ending it early would let a policy escape the (negative)
 affordance reward by knocking the object off, which PPO learns within 40k steps."""
+HOME_LIMIT_MARGIN = 0.01
+"""The reset pose keeps each actuated joint this fraction of its range clear of its limits'
+margins."""
 VIDEO_SIZE = (480, 480)
-_HAND, _OBJECT, _TABLE = 1, 2, 4
+_THUMB, _FINGER, _HAND, _OBJECT, _TABLE = 1, 2, 4, 8, 16
+"""Geom kinds, one bit each: thumb, other fingers' phalanges, rest of the hand and arm."""
+_HAND_ANY = _THUMB | _FINGER | _HAND
+_THUMB_BODIES = ("thproximal", "thhub", "thmiddle", "thdistal")
+_FINGER_BODIES = tuple(
+    f"{finger}{phalanx}"
+    for finger in ("ff", "mf", "rf", "lf")
+    for phalanx in ("proximal", "middle", "distal")
+)
 PERTURBATION_DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 _UNSTABLE_WARNINGS = np.array(
     [
@@ -72,7 +83,7 @@ class _World:
     object_qpos: int
     hand_point_sites: np.ndarray
     geom_kind: np.ndarray
-    """Per geom: _HAND, _OBJECT, _TABLE or 0."""
+    """Per geom: _THUMB, _FINGER, _HAND, _OBJECT, _TABLE or 0."""
     ego_camera: int
     ego_renderer: RGBDRenderer | None = None
     video_renderer: mujoco.Renderer | None = None
@@ -124,6 +135,8 @@ class GraspEnv(gym.Env):
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
         self._ctrl_half_span = 0.5 * (self._ctrl_high - self._ctrl_low)
+        self._delta_span = self.config.action_delta * (self._ctrl_high - self._ctrl_low)
+        self._target = self._ctrl_for_qpos()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
         height, width = self.config.image_size
@@ -131,6 +144,7 @@ class GraspEnv(gym.Env):
         self.unstable_count = 0
         self._last_obs: dict[str, np.ndarray] | None = None
         self._last_info: dict[str, Any] = {}
+        self._last_terms: dict[str, float] = {}
         self._rest_com_z = 0.0
         self._steps = 0
 
@@ -176,6 +190,7 @@ class GraspEnv(gym.Env):
             mass=self.config.mass or asset.mass,
             scale=self.config.scale or asset.scale,
             render=render,
+            physics=self.config.physics,
         )
         spec.option.timestep = self.config.timestep
         model = spec.compile()
@@ -186,6 +201,10 @@ class GraspEnv(gym.Env):
         object_body = model.body(entities.OBJECT_BODY).id
         geom_kind = np.zeros(model.ngeom, dtype=np.int8)
         geom_kind[np.isin(body_of_geom, hand_bodies)] = _HAND
+        thumb = [model.body(name).id for name in _THUMB_BODIES]
+        fingers = [model.body(name).id for name in _FINGER_BODIES]
+        geom_kind[np.isin(body_of_geom, thumb)] = _THUMB
+        geom_kind[np.isin(body_of_geom, fingers)] = _FINGER
         geom_kind[body_of_geom == object_body] = _OBJECT
         geom_kind[model.geom("table_top").id] = _TABLE
         return _World(
@@ -256,9 +275,32 @@ class GraspEnv(gym.Env):
         return self._truth_local @ rotation.T + position
 
     def action_for_ctrl(self, ctrl: np.ndarray) -> np.ndarray:
-        """The normalised action in [-1, 1] that commands actuator controls ``ctrl``."""
-        span = self._ctrl_high - self._ctrl_low
-        return np.clip(2.0 * (ctrl - self._ctrl_low) / span - 1.0, -1.0, 1.0).astype(np.float32)
+        """The action in [-1, 1] that commands actuator controls ``ctrl`` at the next step.
+
+        In ``delta`` mode the target moves at most ``action_delta`` of the control range a
+        step, so a far ``ctrl`` is approached over several steps.
+        """
+        ctrl = np.asarray(ctrl, dtype=np.float64)
+        if self.config.action_mode == "delta":
+            action = (ctrl - self._target) / self._delta_span
+        else:
+            span = self._ctrl_high - self._ctrl_low
+            action = 2.0 * (ctrl - self._ctrl_low) / span - 1.0
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def ctrl_for_action(self, action: np.ndarray) -> np.ndarray:
+        """The actuator controls an action in [-1, 1] commands (the targets, in ``delta`` mode
+        moved from the current ones), clipped to the control range."""
+        if self.config.action_mode == "delta":
+            return np.clip(
+                self._target + action * self._delta_span, self._ctrl_low, self._ctrl_high
+            )
+        return self._ctrl_low + (action + 1.0) * self._ctrl_half_span
+
+    @property
+    def yaw_range(self) -> tuple[float, float]:
+        """The reset yaw range (degrees) of the current object: the override, or its own."""
+        return self.config.yaw_range_deg or self.asset.yaw_range_deg
 
     def hold_action(self) -> np.ndarray:
         """The action that holds the arm and hand at their current joint positions."""
@@ -279,14 +321,16 @@ class GraspEnv(gym.Env):
         if "yaw" in options:
             yaw = float(options["yaw"])
         else:
-            yaw = float(self.np_random.uniform(*self.config.yaw_range_deg))
+            yaw = float(self.np_random.uniform(*self.yaw_range))
         model, data = self.model, self.data
         mujoco.mj_resetData(model, data)
+        self._move_inside_limits()
         adr = self._world.object_qpos
         data.qpos[adr : adr + 3] = [0.0, 0.0, entities.TABLE_TOP_Z]
         half = np.deg2rad(yaw) / 2
         data.qpos[adr + 3 : adr + 7] = [np.cos(half), 0.0, 0.0, np.sin(half)]
-        data.ctrl[:] = self._ctrl_for_qpos()
+        self._target = self._ctrl_for_qpos()
+        data.ctrl[:] = self._target
         mujoco.mj_forward(model, data)
         self._rest_com_z = float(data.xipos[self._world.object_body, 2])
         self._warnings_seen = self._warning_count()
@@ -298,6 +342,7 @@ class GraspEnv(gym.Env):
         state = self._measure(track=False)
         obs = self._observe(state)
         self._last_obs = obs
+        self._last_terms = self._reward_terms(state)
         info = self._info(state, terms={})
         info["yaw"] = yaw
         return obs, info
@@ -311,7 +356,8 @@ class GraspEnv(gym.Env):
             action = np.clip(action + noise, -1.0, 1.0)
         if not np.all(np.isfinite(action)):
             raise ValueError("action contains NaN or Inf")
-        self.data.ctrl[:] = self._ctrl_low + (action + 1.0) * self._ctrl_half_span
+        self._target = self.ctrl_for_action(action)
+        self.data.ctrl[:] = self._target
         self._steps += 1
         try:
             mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
@@ -321,10 +367,10 @@ class GraspEnv(gym.Env):
             return self._unstable_transition("NaN/Inf or a bad-acceleration warning")
         state = self._measure(track=True)
         terms = self._reward_terms(state)
-        reward = sum(getattr(self.config.reward, name) * value for name, value in terms.items())
+        self._last_terms = terms
         obs = self._observe(state)
         self._last_obs = obs
-        return obs, float(reward), False, False, self._info(state, terms)
+        return obs, self._reward(terms), False, False, self._info(state, terms)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -343,9 +389,33 @@ class GraspEnv(gym.Env):
     def perturb(self, direction: int | str, force: float = 1.0, steps: int = 50) -> dict[str, Any]:
         """Push the object with a constant force along one of six axes, holding the controls.
 
-        Used by the stability metric. Returns ``{"held": bool, "held_steps": int}``: held is
-        True when the object stayed grabbed and lifted for all ``steps`` env steps.
+        Used by the stability metric (the frozen-control protocol). Returns ``{"held": bool,
+        "held_steps": int}``: held is True when the object stayed held
+        (:func:`graff.sim.task.is_held`) for all ``steps`` env steps.
         """
+        body = self._world.object_body
+        held_steps = 0
+        try:
+            self.apply_force(direction, force)
+            for _ in range(steps):
+                try:
+                    mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+                except mujoco.FatalError as err:
+                    logger.warning("perturbation of %s failed: %s", self.asset.name, err)
+                    break
+                if self._is_unstable():
+                    break
+                state = self._measure(track=False)
+                if not state.held:
+                    break
+                held_steps += 1
+        finally:
+            self.data.xfrc_applied[body, :] = 0.0
+        return {"held": held_steps == steps, "held_steps": held_steps}
+
+    def apply_force(self, direction: int | str, force: float) -> None:
+        """Push the object with a constant force (N) along one of six axes from now until the
+        next call or reset (``force=0`` removes it)."""
         if isinstance(direction, str):
             if direction not in PERTURBATION_DIRECTIONS:
                 allowed = ", ".join(PERTURBATION_DIRECTIONS)
@@ -356,24 +426,8 @@ class GraspEnv(gym.Env):
         axis = np.zeros(3)
         axis[direction // 2] = 1.0 if direction % 2 == 0 else -1.0
         body = self._world.object_body
-        held_steps = 0
-        try:
-            self.data.xfrc_applied[body, :3] = force * axis
-            for _ in range(steps):
-                try:
-                    mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-                except mujoco.FatalError as err:
-                    logger.warning("perturbation of %s failed: %s", self.asset.name, err)
-                    break
-                if self._is_unstable():
-                    break
-                state = self._measure(track=False)
-                if not (state.grabbed and state.lifted):
-                    break
-                held_steps += 1
-        finally:
-            self.data.xfrc_applied[body, :] = 0.0
-        return {"held": held_steps == steps, "held_steps": held_steps}
+        self.data.xfrc_applied[body, :] = 0.0
+        self.data.xfrc_applied[body, :3] = force * axis
 
     # -------------------------------------------------------------- internals
     def _choose_object(self, name: str | None) -> int:
@@ -383,6 +437,23 @@ class GraspEnv(gym.Env):
         if name not in names:
             raise ConfigError(f"object {name!r} is not in this env; allowed: {', '.join(names)}")
         return names.index(name)
+
+    def _move_inside_limits(self) -> None:
+        """Start every actuated joint clear of its limits' margins (by :data:`HOME_LIMIT_MARGIN`
+        of its range).
+
+        The model's home pose has several joints at a limit, where the limit constraint
+        (active within the joint's margin) pushes them out: the pose would drift under a held
+        target.
+        """
+        model, data = self.model, self.data
+        joints = model.actuator_trnid[:, 0]
+        limited = model.jnt_limited[joints].astype(bool)
+        low, high = model.jnt_range[joints].T
+        margin = model.jnt_margin[joints] + HOME_LIMIT_MARGIN * (high - low)
+        adr = model.jnt_qposadr[joints]
+        q = data.qpos[adr]
+        data.qpos[adr] = np.where(limited, np.clip(q, low + margin, high - margin), q)
 
     def _ctrl_for_qpos(self) -> np.ndarray:
         joint_ids = self.model.actuator_trnid[:, 0]
@@ -400,9 +471,11 @@ class GraspEnv(gym.Env):
         return bad or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all())
 
     def _unstable_transition(self, reason: str):
+        """End the episode by truncation (the value is bootstrapped, not zeroed), paying the
+        prior term of the last good state: breaking the physics is never an escape."""
         self.unstable_count += 1
         logger.warning(
-            "simulation unstable (object %s, step %d: %s): episode ended; %d so far",
+            "simulation unstable (object %s, step %d: %s): episode truncated; %d so far",
             self.asset.name,
             self._steps,
             reason,
@@ -411,10 +484,13 @@ class GraspEnv(gym.Env):
         mujoco.mj_resetData(self.model, self.data)  # leave no NaN behind
         mujoco.mj_forward(self.model, self.data)
         self._warnings_seen = self._warning_count()
-        info = {**self._last_info, "unstable": True, "success": False}
-        info.update(grabbed=False, lifted=False, reward_success=0.0)
+        terms = {name: value for name, value in self._last_terms.items() if name != "success"}
+        terms["success"] = 0.0
+        info = {**self._last_info, "unstable": True, "success": False, "held": False}
+        info.update(grabbed=False, lifted=False)
+        info.update({f"reward_{name}": value for name, value in terms.items()})
         obs = {key: value.copy() for key, value in self._last_obs.items()}  # never shared
-        return obs, 0.0, True, False, info
+        return obs, self._reward(terms), False, True, info
 
     def _measure(self, track: bool) -> _State:
         """Everything the reward, observation and info need, computed once per step."""
@@ -427,7 +503,10 @@ class GraspEnv(gym.Env):
         hand = data.site_xpos[world.hand_point_sites]
         pair = world.geom_kind[data.contact.geom]  # one bit per kind, OR-ed over the pair
         pair = pair[:, 0] | pair[:, 1]
-        hand_object = int(np.count_nonzero(pair == _HAND | _OBJECT))
+        touches_object = (pair & _OBJECT).astype(bool) & ~(pair & _TABLE).astype(bool)
+        hand_object = int(np.count_nonzero(touches_object & (pair & _HAND_ANY).astype(bool)))
+        thumb_object = int(np.count_nonzero(pair == _THUMB | _OBJECT))
+        finger_object = int(np.count_nonzero(pair == _FINGER | _OBJECT))
         object_table = int(np.count_nonzero(pair == _OBJECT | _TABLE))
         com = data.xipos[body].copy()
         prior_distance = rewards.chamfer_distance(hand, affordance)
@@ -438,22 +517,31 @@ class GraspEnv(gym.Env):
         else:
             truth = self._truth_local @ rotation.T + position
             affordance_distance = rewards.chamfer_distance(hand, truth)
+        lifted = bool(object_table == 0 and com[2] - self._rest_com_z > self.config.lift_height)
         return _State(
             hand_points=hand,
             affordance_points=affordance,
             tracked_points=tracked,
             object_com=com,
             hand_object_contacts=hand_object,
+            thumb_contacts=thumb_object,
+            finger_contacts=finger_object,
             object_table_contacts=object_table,
-            grabbed=hand_object > 0,
-            lifted=bool(object_table == 0 and com[2] - self._rest_com_z > self.config.lift_height),
+            grabbed=thumb_object > 0 and finger_object > 0,
+            lifted=lifted,
+            held=task.is_held(thumb_object, finger_object, object_table, lifted),
             prior_distance=prior_distance,
             affordance_distance=affordance_distance,
         )
 
+    def _reward(self, terms: dict[str, float]) -> float:
+        return float(
+            sum(getattr(self.config.reward, name) * value for name, value in terms.items())
+        )
+
     def _reward_terms(self, state: _State) -> dict[str, float]:
         cfg = self.config
-        terms = {"success": rewards.success_reward(state.grabbed, state.lifted)}
+        terms = {"success": rewards.success_reward(state.held)}
         if cfg.prior == "graff":
             terms["affordance"] = rewards.hinge_distance_penalty(
                 state.prior_distance, cfg.distance_threshold
@@ -468,12 +556,13 @@ class GraspEnv(gym.Env):
         info = {
             "grabbed": state.grabbed,
             "lifted": state.lifted,
-            "success": state.grabbed and state.lifted,
+            "held": state.held,
+            "success": state.held,
             "hand_object_contacts": state.hand_object_contacts,
+            "thumb_contacts": state.thumb_contacts,
+            "finger_contacts": state.finger_contacts,
             "object_table_contacts": state.object_table_contacts,
-            "reward_success": terms.get("success", 0.0),
-            "reward_affordance": terms.get("affordance", 0.0),
-            "reward_com": terms.get("com", 0.0),
+            **{f"reward_{name}": terms.get(name, 0.0) for name in task.REWARD_TERMS},
             "affordance_distance": state.affordance_distance,
             "palm_com_distance": float(np.linalg.norm(state.hand_points[-1] - state.object_com)),
             "tracking_frozen": self.tracker.frozen,
@@ -538,9 +627,14 @@ class _State(NamedTuple):
     tracked_points: np.ndarray
     object_com: np.ndarray
     hand_object_contacts: int
+    thumb_contacts: int
+    finger_contacts: int
     object_table_contacts: int
     grabbed: bool
+    """Thumb and another finger touch the object."""
     lifted: bool
+    held: bool
+    """The task's held rule (:func:`graff.sim.task.is_held`)."""
     prior_distance: float
     """Chamfer distance hand points to the source's affordance points (the reward's)."""
     affordance_distance: float

@@ -17,9 +17,9 @@ def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
     return 0.5 * float(d.min(axis=1).sum() / len(a) + d.min(axis=0).sum() / len(b))
 
 
-def success_reward(grabbed: bool, lifted: bool) -> float:
-    """1 while the hand holds the object off the table, else 0."""
-    return 1.0 if (grabbed and lifted) else 0.0
+def success_reward(held: bool) -> float:
+    """R_succ: 1 while the hand holds the object (:func:`graff.sim.task.is_held`), else 0."""
+    return 1.0 if held else 0.0
 
 
 def hinge_distance_penalty(distance: float, threshold: float) -> float:

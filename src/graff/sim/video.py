@@ -10,6 +10,8 @@ import gymnasium as gym
 import imageio.v2 as imageio
 import numpy as np
 
+from graff.sim import task
+
 
 class Policy(Protocol):
     """Anything that maps an observation to an action, reset at each episode start."""
@@ -74,7 +76,7 @@ def record_episode(
     while not done:
         obs, reward, terminated, truncated, info = env.step(policy.act(obs))
         total_reward += reward
-        successes.append(bool(info["success"]))
+        successes.append(bool(info["held"]))
         steps += 1
         done = terminated or truncated
         if steps % every == 0 or done:
@@ -91,7 +93,7 @@ def record_episode(
         "steps": steps,
         "return": total_reward,
         "success_steps": int(sum(successes)),
-        "held_last_50": bool(len(successes) >= 50 and all(successes[-50:])),
+        "held_last_50": task.episode_success(successes) and not info["unstable"],
         "final_affordance_distance": info.get("affordance_distance"),
         "unstable": bool(info["unstable"]),
     }

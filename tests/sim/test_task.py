@@ -1,0 +1,166 @@
+"""The task's rules and options: the held rule, action modes, physics, yaw ranges."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import graff  # noqa: F401
+from graff.cli import main
+from graff.objects.asset import AssetError, ObjectAsset, check_yaw_range, faces_hand
+from graff.objects.builtin import builtin_names, make_builtin
+from graff.sim import task
+from graff.sim.config import ConfigError
+from graff.sim.entities import PHYSICS_SETTINGS
+
+
+@pytest.mark.parametrize(
+    "thumb, finger, table, lifted, held",
+    [
+        (1, 1, 0, True, True),
+        (0, 3, 0, True, False),  # one finger flicks the object up: not held
+        (2, 0, 0, True, False),  # the thumb alone
+        (1, 1, 1, True, False),  # still touching the table
+        (1, 1, 0, False, False),  # not lifted
+    ],
+)
+def test_held_rule(thumb, finger, table, lifted, held):
+    assert task.is_held(thumb, finger, table, lifted) is held
+
+
+def test_episode_success_is_held_for_the_last_50_steps():
+    assert task.episode_success([False] * 150 + [True] * 50)
+    assert not task.episode_success([True] * 199 + [False])
+    assert not task.episode_success([True] * 49)
+    assert task.held_streak([True, False, True, True]) == 2
+
+
+def test_one_finger_touching_a_lifted_object_is_not_held(block):
+    env = gym.make("graff/Grasp-v0", object=block)
+    env.reset(seed=0, options={"yaw": 0.0})
+    unwrapped = env.unwrapped
+    data = unwrapped.data
+    # Teleport the block up against the index fingertip, off the table.
+    tip = data.site("S_fftip").xpos.copy()
+    adr = unwrapped._world.object_qpos
+    data.qpos[adr : adr + 3] = tip - np.array([0.0, 0.0, 0.125])
+    data.qvel[:] = 0
+    mujoco.mj_forward(unwrapped.model, data)
+    state = unwrapped._measure(track=False)
+    assert state.finger_contacts > 0 and state.thumb_contacts == 0
+    assert state.hand_object_contacts > 0 and state.lifted
+    assert not state.grabbed and not state.held
+    env.close()
+
+
+def test_zero_action_holds_the_pose_in_delta_mode(block):
+    env = gym.make("graff/Grasp-v0", object=block, action_mode="delta")
+    env.reset(seed=0, options={"yaw": 0.0})
+    palm = env.unwrapped.hand_points()[-1].copy()
+    for _ in range(50):
+        env.step(np.zeros(30, dtype=np.float32))
+    assert np.linalg.norm(env.unwrapped.hand_points()[-1] - palm) < 0.002
+    env.close()
+
+
+def _mean_palm_speed(env: gym.Env, steps: int = 60) -> float:
+    env.reset(seed=0, options={"yaw": 0.0})
+    rng = np.random.default_rng(0)
+    speeds = []
+    for _ in range(steps):
+        before = env.unwrapped.hand_points()[-1].copy()
+        env.step(rng.normal(size=30).astype(np.float32))  # unit variance, clipped by the env
+        speeds.append(np.linalg.norm(env.unwrapped.hand_points()[-1] - before))
+    return float(np.mean(speeds))
+
+
+def test_delta_actions_move_the_palm_far_less_than_absolute_ones(block):
+    delta = gym.make("graff/Grasp-v0", object=block, action_mode="delta")
+    absolute = gym.make("graff/Grasp-v0", object=block, action_mode="absolute")
+    assert _mean_palm_speed(delta) < 0.5 * _mean_palm_speed(absolute)
+
+
+def test_delta_action_moves_each_target_by_at_most_action_delta(block):
+    env = gym.make("graff/Grasp-v0", object=block, action_mode="delta", action_delta=0.02)
+    env.reset(seed=0)
+    unwrapped = env.unwrapped
+    low, high = unwrapped.model.actuator_ctrlrange.T
+    before = unwrapped.data.ctrl.copy()
+    env.step(np.ones(30, dtype=np.float32))
+    moved = unwrapped.data.ctrl - before
+    expected = np.minimum(0.02 * (high - low), high - before)
+    np.testing.assert_allclose(moved, expected, atol=1e-12)
+    # action_for_ctrl inverts the step where the target is within reach
+    target = np.clip(unwrapped.data.ctrl + 0.005 * (high - low), low, high)
+    env.step(unwrapped.action_for_ctrl(target))
+    np.testing.assert_allclose(unwrapped.data.ctrl, target, atol=1e-9)
+
+
+def test_physics_settings_reach_the_model(block):
+    for name, settings in PHYSICS_SETTINGS.items():
+        env = gym.make("graff/Grasp-v0", object=block, physics=name)
+        opt = env.unwrapped.model.opt
+        assert opt.noslip_iterations == settings.noslip_iterations
+        assert opt.cone == settings.cone and opt.impratio == pytest.approx(settings.impratio)
+        env.close()
+    assert PHYSICS_SETTINGS["paper"].noslip_iterations == 20
+    assert PHYSICS_SETTINGS["fast"].noslip_iterations == 0
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_builtin_yaw_range_turns_the_affordance_region_to_the_hand(name):
+    asset = make_builtin(name)
+    for yaw in np.linspace(*asset.yaw_range_deg, 13):
+        assert faces_hand(asset, yaw) > -0.02, f"{name} at {yaw:.0f} degrees"
+    assert faces_hand(asset, float(np.mean(asset.yaw_range_deg))) > 0.99
+
+
+def test_reset_yaws_follow_the_object_range_and_the_override():
+    mug = make_builtin("mug")
+    env = gym.make("graff/Grasp-v0", object=mug)
+    yaws = [env.reset(seed=s)[1]["yaw"] for s in range(20)]
+    low, high = mug.yaw_range_deg
+    assert min(yaws) >= low and max(yaws) <= high
+    env = gym.make("graff/Grasp-v0", object=mug, yaw_range_deg=(10.0, 20.0))
+    yaws = [env.reset(seed=s)[1]["yaw"] for s in range(5)]
+    assert min(yaws) >= 10.0 and max(yaws) <= 20.0
+
+
+def test_yaw_range_survives_save_and_load(block: ObjectAsset, tmp_path):
+    from dataclasses import replace
+
+    turned = replace(block, yaw_range_deg=(90.0, 270.0))
+    assert ObjectAsset.load(turned.save(tmp_path / "b")).yaw_range_deg == (90.0, 270.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(action_mode="velocity"), "unknown action_mode 'velocity'; allowed: delta, absolute"),
+        (dict(physics="warp"), "unknown physics 'warp'; allowed: fast, paper"),
+        (dict(yaw_range_deg=(-10.0, 90.0)), "0 <= low < high <= 360"),
+        (dict(yaw_range_deg=(90.0, 90.0)), "0 <= low < high <= 360"),
+        (dict(yaw_range_deg=(0.0, 400.0)), "0 <= low < high <= 360"),
+        (dict(action_delta=0.0), "action_delta must be in (0, 1]"),
+    ],
+)
+def test_bad_task_options_give_one_line_errors(block, kwargs, message):
+    with pytest.raises(ConfigError) as err:
+        gym.make("graff/Grasp-v0", object=block, **kwargs)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_check_yaw_range():
+    check_yaw_range((180.0, 360.0))
+    with pytest.raises(AssetError, match="two finite numbers"):
+        check_yaw_range((0.0, float("nan")))
+
+
+def test_train_with_negative_steps_is_a_one_line_error(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "smoke", "--steps", "-5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "total_steps must be a positive integer, got -5" in err
+    assert not out.exists()
