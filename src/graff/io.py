@@ -45,6 +45,15 @@ def write_json(path: str | Path, obj: Any) -> Path:
     return atomic_write(path, lambda tmp: tmp.write_text(text + "\n"))
 
 
+def command_line() -> str:
+    """The command this process runs, as a user would type it (recorded beside results)."""
+    import shlex
+    import sys
+
+    name = Path(sys.argv[0]).name
+    return shlex.join(["graff" if name == "graff" else name, *sys.argv[1:]])
+
+
 def read_json(path: str | Path, what: str = "file") -> Any:
     """Read JSON with a one-line error naming the file."""
     path = Path(path)

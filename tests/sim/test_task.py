@@ -162,5 +162,8 @@ def test_train_with_negative_steps_is_a_one_line_error(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--preset", "smoke", "--steps", "-5", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "total_steps must be a positive integer, got -5" in err
+    assert "total_steps must be a non-negative integer, got -5" in err
+    assert not out.exists()
+    assert main(["train", "--preset", "smoke", "--steps", "0", "--out", str(out)]) == 2
+    assert "total_steps must be at least 1 to train, got 0" in capsys.readouterr().err
     assert not out.exists()

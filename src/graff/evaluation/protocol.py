@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 import graff  # noqa: F401  (registers graff/Grasp-v0)
 from graff.evaluation import metrics
-from graff.io import atomic_write, write_json
+from graff.io import atomic_write, command_line, write_json
 from graff.objects.asset import ObjectAsset
 from graff.objects.registry import resolve_object
 from graff.sim import task
@@ -284,7 +284,9 @@ def policy_factory(spec: str, deterministic: bool = True) -> tuple[PolicyFactory
 def write_results(result: dict[str, Any], out: str | Path) -> None:
     """``results.json`` and ``episodes.csv`` in ``out``, written atomically."""
     out = Path(out)
-    write_json(out / "results.json", {k: v for k, v in result.items() if k != "episodes"})
+    summary = {k: v for k, v in result.items() if k != "episodes"}
+    summary.setdefault("command", command_line())
+    write_json(out / "results.json", summary)
     rows = result.get("episodes", [])
     if rows:
 

@@ -65,18 +65,15 @@ class PPOConfig:
     a PPO update took 34 s with 2 threads and 3.8 s with 1."""
 
     def __post_init__(self) -> None:
-        positive = (
-            "n_envs",
-            "n_steps",
-            "n_minibatches",
-            "n_epochs",
-            "total_steps",
-            "checkpoint_every",
-        )
+        positive = ("n_envs", "n_steps", "n_minibatches", "n_epochs", "checkpoint_every")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, int) and value > 0):
                 raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
+        if not (isinstance(self.total_steps, int) and self.total_steps >= 0):
+            raise TrainConfigError(
+                f"total_steps must be a non-negative integer, got {self.total_steps!r}"
+            )
         if self.network not in ("graff", "mlp"):
             raise TrainConfigError(f"unknown network {self.network!r}; allowed: graff, mlp")
         if not self.learning_rate > 0:

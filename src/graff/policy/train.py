@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from graff.io import atomic_write, read_json, write_json
 from graff.io import versions as package_versions
-from graff.policy.config import TrainConfig, env_options
+from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import WorkerPoolVecEnv
 from graff.sim import task
@@ -298,6 +298,10 @@ def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
 def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     """Train a new run in ``run`` (which must not hold a run already); returns the model path."""
     run = Path(run)
+    if config.ppo.total_steps < 1:
+        raise TrainConfigError(
+            f"total_steps must be at least 1 to train, got {config.ppo.total_steps}"
+        )
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
     set_random_seed(config.seed)
