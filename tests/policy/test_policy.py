@@ -219,3 +219,34 @@ def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
     from stable_baselines3 import PPO
 
     assert PPO.load(run / "model.zip").num_timesteps == final
+
+
+def test_reward_normaliser_statistics_are_checkpointed(smoke_run):
+    import pickle
+
+    _, state = latest_checkpoint(smoke_run)
+    saved = pickle.loads(state.read_bytes())
+    assert saved["ret_rms"].count > 1  # rewards were normalised and their statistics kept
+    assert saved["returns"].shape == (_smoke().ppo.n_envs,)  # each env's running return
+
+
+def test_training_clock_records_steps_and_seconds(smoke_run):
+    clock = json.loads((smoke_run / "training.json").read_text())
+    assert clock["steps"] == 192 and clock["seconds"] > 0  # 256 asked: whole updates of 3 x 64
+    assert clock["sessions"][0]["start_step"] == 0
+
+
+def test_exported_policy_evaluates_like_its_run(smoke_run, tmp_path, capsys):
+    from graff.cli import main
+
+    out = tmp_path / "shipped"
+    assert main(["export", str(smoke_run), "--out", str(out)]) == 0
+    shipped = json.loads((out / "policy.json").read_text())
+    assert shipped["steps"] == 192 and shipped["seed"] == 0
+    args = ["--episodes", "1", "--no-stability", "--json", "--no-progress"]
+    capsys.readouterr()
+    assert main(["evaluate", str(smoke_run), *args]) == 0
+    from_run = json.loads(capsys.readouterr().out)
+    assert main(["evaluate", str(out), *args]) == 0
+    from_export = json.loads(capsys.readouterr().out)
+    assert from_run["per_object"] == from_export["per_object"]

@@ -53,6 +53,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=_train)
 
+    export = subparsers.add_parser(
+        "export",
+        help="copy a trained policy into a small self-contained folder (e.g. policies/NAME)",
+        description=(
+            "Write model.zip (policy only), normalizer.pkl, config.json, training.json and "
+            "policy.json to OUT; graff evaluate OUT then evaluates it as it would the run."
+        ),
+    )
+    export.add_argument("run", type=Path, metavar="RUN")
+    export.add_argument("--out", type=Path, required=True, help="folder to write")
+    export.add_argument(
+        "--checkpoint", type=Path, default=None, help="a checkpoints/step_N.zip of RUN"
+    )
+    export.add_argument(
+        "--evaluation", type=Path, default=None, help="results.json to ship beside it"
+    )
+    export.set_defaults(func=_export)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from graff.policy.export import export_policy
+
+    print(f"exported to {export_policy(args.run, args.out, args.checkpoint, args.evaluation)}")
+    return 0
+
 
 def _train(args: argparse.Namespace) -> int:
     from graff.policy.train import resume, train

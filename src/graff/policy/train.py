@@ -7,6 +7,7 @@ A run directory holds everything needed to inspect, resume or reuse a run::
     checkpoints/step_<N>.pkl     observation-normaliser statistics and RNG states
     checkpoints/latest.json      which checkpoint is newest
     episodes.csv                 one row per finished episode (success, reward terms, ...)
+    training.json                env steps and wall-clock seconds of training, per session
     tb/                          TensorBoard logs
     model.zip, normalizer.pkl    the final policy
 
@@ -35,7 +36,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
-from graff.io import atomic_write, read_json, write_json
+from graff.io import atomic_write, command_line, read_json, write_json
 from graff.io import versions as package_versions
 from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.network import policy_kwargs
@@ -168,13 +169,41 @@ class EpisodeLogger(BaseCallback):
             self.logger.record(f"episode/{key}", float(np.nanmean(values)))
 
 
+class TrainingClock:
+    """Wall-clock seconds and env steps of a run, over all its sessions (``training.json``)."""
+
+    def __init__(self, run: Path, start_step: int) -> None:
+        self.path = run / "training.json"
+        previous = read_json(self.path, "training log") if self.path.is_file() else {}
+        self.sessions: list[dict[str, Any]] = list(previous.get("sessions", []))
+        self.session = {"command": command_line(), "start_step": start_step}
+        self.start = time.perf_counter()
+
+    def write(self, step: int) -> None:
+        session = {
+            **self.session,
+            "end_step": step,
+            "seconds": round(time.perf_counter() - self.start, 1),
+        }
+        sessions = [*self.sessions, session]
+        write_json(
+            self.path,
+            {
+                "steps": step,
+                "seconds": round(sum(s["seconds"] for s in sessions), 1),
+                "sessions": sessions,
+            },
+        )
+
+
 class Checkpointer(BaseCallback):
     """Saves model, optimiser, normaliser and RNG states atomically every ``every`` steps."""
 
-    def __init__(self, run: Path, every: int) -> None:
+    def __init__(self, run: Path, every: int, clock: TrainingClock | None = None) -> None:
         super().__init__()
         self.run = run
         self.every = every
+        self.clock = clock
         self._next = 0
 
     def _on_training_start(self) -> None:
@@ -183,6 +212,8 @@ class Checkpointer(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             save_checkpoint(self.model, self.run)
+            if self.clock is not None:
+                self.clock.write(self.num_timesteps)
             self._next += self.every
         return True
 
@@ -315,6 +346,7 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
                 "train": config.to_dict(),
                 "env_options": env_options(config),
                 "seed": config.seed,
+                "command": command_line(),
                 "versions": package_versions(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             },
@@ -361,10 +393,11 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
     """Run ``model.learn`` to ``config``'s total steps with graff's callbacks; save the policy."""
     remaining = config.ppo.total_steps - model.num_timesteps
     torch.set_num_threads(config.ppo.torch_threads)
+    clock = TrainingClock(run, model.num_timesteps)
     callbacks = CallbackList(
         [
             EpisodeLogger(run / "episodes.csv"),
-            Checkpointer(run, config.ppo.checkpoint_every),
+            Checkpointer(run, config.ppo.checkpoint_every, clock),
             StepRate(),
         ]
     )
@@ -379,6 +412,7 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
             )
         save_checkpoint(model, run)
         save_policy(model, run)
+        clock.write(model.num_timesteps)
     finally:
         model.get_env().close()
     return run / "model.zip"

@@ -1,0 +1,74 @@
+"""Export a trained policy as a small self-contained folder (for ``policies/`` in the repo).
+
+The folder is a run directory that :class:`graff.policy.agent.TrainedPolicy` (and so
+``graff evaluate``) loads as it is::
+
+    model.zip         the SB3 policy (optimiser state dropped: the policy alone)
+    normalizer.pkl    observation-normaliser statistics
+    config.json       the training config, env options, seed and command
+    training.json     env steps and wall-clock seconds of training (when the run has it)
+    policy.json       where it came from: run, checkpoint, steps, seconds, seed, command
+    evaluation.json   the evaluation it was shipped with (``--evaluation``), if given
+"""
+
+from __future__ import annotations
+
+import pickle
+import shutil
+from pathlib import Path
+from typing import Any
+
+from graff.io import atomic_write, read_json, write_json
+
+
+def export_policy(
+    run: str | Path,
+    out: str | Path,
+    checkpoint: str | Path | None = None,
+    evaluation: str | Path | None = None,
+) -> Path:
+    """Copy a run's final policy (or ``checkpoint``, a ``checkpoints/step_N.zip``) to ``out``."""
+    from stable_baselines3 import PPO
+
+    run, out = Path(run), Path(out)
+    config = read_json(run / "config.json", "run config (is this a graff run directory?)")
+    if checkpoint is None:
+        model_path, stats = run / "model.zip", run / "normalizer.pkl"
+        if not model_path.is_file():
+            raise FileNotFoundError(f"{model_path}: no final policy (give --checkpoint)")
+        obs_rms = pickle.loads(stats.read_bytes())["obs_rms"] if stats.is_file() else None
+    else:
+        model_path = Path(checkpoint)
+        if not model_path.is_file():
+            raise FileNotFoundError(f"{model_path}: no such checkpoint")
+        obs_rms = pickle.loads(model_path.with_suffix(".pkl").read_bytes())["obs_rms"]
+    model = PPO.load(model_path, device="cpu")
+    out.mkdir(parents=True, exist_ok=True)
+
+    def save(tmp: Path) -> None:
+        with tmp.open("wb") as f:
+            model.save(f, exclude=["policy.optimizer"])
+
+    atomic_write(out / "model.zip", save)
+    payload = pickle.dumps({"obs_rms": obs_rms})
+    atomic_write(out / "normalizer.pkl", lambda tmp: tmp.write_bytes(payload))
+    write_json(out / "config.json", config)
+    training: dict[str, Any] = {}
+    if (run / "training.json").is_file():
+        shutil.copyfile(run / "training.json", out / "training.json")
+        training = read_json(run / "training.json")
+    if evaluation is not None:
+        write_json(out / "evaluation.json", read_json(evaluation, "evaluation results"))
+    write_json(
+        out / "policy.json",
+        {
+            "run": str(run),
+            "checkpoint": str(model_path),
+            "steps": int(model.num_timesteps),
+            "training_seconds": training.get("seconds"),
+            "seed": config.get("seed"),
+            "command": config.get("command"),
+            "env_options": config.get("env_options"),
+        },
+    )
+    return out
