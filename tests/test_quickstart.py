@@ -27,6 +27,7 @@ def test_stages_cover_the_pipeline():
         "affordance-eval",
         "policies",
         "evaluate",
+        "shipped",
         "report",
     ]
 
@@ -39,3 +40,33 @@ def test_finished_stages_are_reported_as_skipped(tmp_path, capsys):
     assert "affordance-data: render (image, affordance mask) pairs (done, skipped)" in (
         capsys.readouterr().out
     )
+
+
+def test_shipped_policies_are_evaluated_with_a_video(tmp_path):
+    from dataclasses import replace
+
+    from graff.io import write_json
+    from graff.policy.config import TrainConfig
+    from graff.policy.export import export_policy
+    from graff.policy.train import train
+    from graff.quickstart import _shipped, _shipped_section
+
+    config = TrainConfig.from_preset("smoke", objects=("mug",), ppo_n_envs=1, ppo_total_steps=64)
+    run = train(config, tmp_path / "run", progress=False).parent
+    export_policy(run, tmp_path / "policies" / "smoke-mug")
+    out = tmp_path / "qs"
+    quick = replace(PRESETS["cpu"], shipped_policies=str(tmp_path / "policies"), shipped_episodes=1)
+    outputs = _shipped(quick, out)
+    row = outputs["policies"]["smoke-mug"]
+    assert row["per_object"]["mug"]["episodes"] == 1
+    assert (out / "report" / "shipped-smoke-mug.gif").stat().st_size > 0
+    write_json(out / "stages" / "shipped.json", {"outputs": outputs})
+    section = "\n".join(_shipped_section(out))
+    assert "| smoke-mug | mug | 1 |" in section and "shipped-smoke-mug.gif" in section
+
+
+def test_no_shipped_policies_is_said_plainly(tmp_path):
+    from graff.quickstart import _shipped_section, shipped_policies
+
+    assert shipped_policies(tmp_path / "nothing") == []
+    assert "No shipped policies were found" in "\n".join(_shipped_section(tmp_path))

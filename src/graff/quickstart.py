@@ -7,7 +7,8 @@ Stages (each resumable: a finished stage leaves ``stages/<name>.json`` and is sk
 3. ``affordance-eval``   IoU on the test split of seen and novel categories, a figure
 4. ``policies``          train GRAFF and the No-Prior and CoM baselines with PPO
 5. ``evaluate``          success, stability and functionality on seen and novel objects
-6. ``report``            figures, tables and episode videos in ``report/report.md``
+6. ``shipped``           the policies shipped in ``policies/``: evaluated, one video each
+7. ``report``            figures, tables and episode videos in ``report/report.md``
 
 The default preset (``cpu``) finishes in about a quarter of an hour on a 2-core CPU;
 ``--preset paper`` runs the paper's configuration through the same code path (hours to
@@ -22,6 +23,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from graff.io import read_json, write_json
 from graff.objects.builtin import CATEGORIES
@@ -55,6 +58,9 @@ class QuickstartConfig:
     policy_steps: int = 20_480
     policy_obs: tuple[str, ...] = ("proprio", "distances")
     eval_episodes: int = 4
+    shipped_policies: str = "policies"
+    """Folder of shipped policies (``graff export`` folders) evaluated beside the trained ones."""
+    shipped_episodes: int = 10
     seed: int = 0
     workers: int = 2
 
@@ -213,6 +219,70 @@ def _evaluate(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     return {"results": str(collect(spec, out / "stage2"))}
 
 
+def shipped_policies(folder: str | Path) -> list[Path]:
+    """The ``graff export`` folders under ``folder`` (none when it does not exist)."""
+    return sorted(p.parent for p in Path(folder).glob("*/policy.json"))
+
+
+def _shipped(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    import gymnasium as gym
+
+    from graff.evaluation.protocol import EvalConfig, evaluate, policy_factory
+    from graff.sim.video import record_episode
+
+    results = {}
+    for folder in shipped_policies(config.shipped_policies):
+        make_policy, options = policy_factory(str(folder))
+        objects = list(options.get("object", ["mug"]))
+        eval_options = {k: v for k, v in options.items() if k != "object"}
+        result = evaluate(
+            make_policy,
+            objects,
+            eval_options,
+            EvalConfig(episodes=config.shipped_episodes, seed=config.seed),
+            progress=False,
+        )
+        env = gym.make("graff/Grasp-v0", object=objects[0], render_mode="rgb_array", **eval_options)
+        yaw = float(np.mean(env.unwrapped.yaw_range))
+        videos = [out / "report" / f"shipped-{folder.name}.{ext}" for ext in ("mp4", "gif")]
+        episode = record_episode(env, make_policy(env), videos, seed=config.seed, yaw=yaw)
+        env.close()
+        results[folder.name] = {
+            "policy": str(folder),
+            "mean": result["mean"],
+            "per_object": result["per_object"],
+            "video": videos[1].name,
+            "video_held": episode["held_last_50"],
+        }
+    write_json(out / "stage2" / "shipped.json", results)
+    return {"policies": results}
+
+
+def _shipped_section(out: Path) -> list[str]:
+    marker = out / "stages" / "shipped.json"
+    shipped = read_json(marker)["outputs"]["policies"] if marker.is_file() else {}
+    lines = ["## Shipped policies", ""]
+    if not shipped:
+        return [*lines, "No shipped policies were found (`policies/`).", ""]
+    lines += [
+        "Policies trained at length and shipped in `policies/` (see each folder's "
+        "`policy.json`), evaluated here with the same protocol:",
+        "",
+        "| policy | object | episodes | success % | stability % |",
+        "|---|---|---|---|---|",
+    ]
+    for name, row in shipped.items():
+        for obj, metrics in row["per_object"].items():
+            lines.append(
+                f"| {name} | {obj} | {metrics['episodes']:.0f} | "
+                f"{100 * metrics['success']:.0f} | {100 * metrics['stability']:.0f} |"
+            )
+    for name, row in shipped.items():
+        outcome = "holds the object" if row["video_held"] else "does not hold the object"
+        lines += ["", f"{name} ({outcome} in this episode):", "", f"![{name}]({row['video']})"]
+    return [*lines, ""]
+
+
 def _report(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     from graff.evaluation.report import write_report
 
@@ -233,6 +303,7 @@ def _report(config: QuickstartConfig, out: Path) -> dict[str, Any]:
         "",
         "![predictions beside ground truth](affordance_predictions.png)",
         "",
+        *_shipped_section(out),
     ]
     report = write_report(out / "stage2", extra_sections=stage1, folder=out / "report")
     return {"report": str(report)}
@@ -297,6 +368,16 @@ STAGES: tuple[Stage, ...] = (
             * (len(c.policy_objects) + len(c.novel_objects))
             * c.eval_episodes
             * SECONDS_PER["episode"]
+        ),
+    ),
+    Stage(
+        "shipped",
+        "evaluate the policies shipped in policies/, one video each",
+        _shipped,
+        lambda c: {"folder": c.shipped_policies, "episodes": c.shipped_episodes},
+        lambda c: (
+            len(shipped_policies(c.shipped_policies))
+            * (c.shipped_episodes * SECONDS_PER["episode"] + SECONDS_PER["video"])
         ),
     ),
     Stage(
