@@ -21,7 +21,7 @@ ENV_ID = "graff/Grasp-v0"
 if ENV_ID not in gym.registry:
     gym.register(
         id=ENV_ID,
-        entry_point="graff.sim.grasp_env:GraspEnv",
+        entry_point="graff.envs:make_grasp_env",
         max_episode_steps=200,  # graff.sim.task.EPISODE_STEPS (not imported: keeps import light)
     )
 

@@ -166,7 +166,7 @@ def _affordance_eval(config: QuickstartConfig, out: Path) -> dict[str, Any]:
 
 # ---------------------------------------------------------------- Stage II
 def _grid(config: QuickstartConfig, out: Path):
-    from graff.evaluation.experiment import GridSpec
+    from graff.experiment.grid import GridSpec
 
     return GridSpec.from_dict(
         {
@@ -193,13 +193,13 @@ def _grid(config: QuickstartConfig, out: Path):
 
 
 def _trained(config: QuickstartConfig) -> list[str]:
-    from graff.evaluation.experiment import METHODS
+    from graff.experiment.grid import METHODS
 
     return [m for m in config.methods if METHODS[m] is not None]
 
 
 def _policies(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.evaluation.experiment import train_cell
+    from graff.experiment.grid import train_cell
 
     spec = _grid(config, out)
     write_json(out / "stage2" / "grid.json", asdict(spec))
@@ -208,7 +208,7 @@ def _policies(config: QuickstartConfig, out: Path) -> dict[str, Any]:
 
 
 def _evaluate(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.evaluation.experiment import collect, eval_cell
+    from graff.experiment.grid import collect, eval_cell
 
     spec = _grid(config, out)
     write_json(out / "stage2" / "grid.json", asdict(spec))  # what the report describes
@@ -227,7 +227,8 @@ def shipped_policies(folder: str | Path) -> list[Path]:
 def _shipped(config: QuickstartConfig, out: Path) -> dict[str, Any]:
     import gymnasium as gym
 
-    from graff.evaluation.protocol import EvalConfig, evaluate, policy_factory
+    from graff.evaluation.protocol import EvalConfig, evaluate
+    from graff.experiment.policies import policy_factory
     from graff.sim.video import record_episode
 
     results = {}
@@ -284,7 +285,7 @@ def _shipped_section(out: Path) -> list[str]:
 
 
 def _report(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.evaluation.report import write_report
+    from graff.experiment.report import write_report
 
     iou = read_json(out / "stages" / "affordance-eval.json")["outputs"]
     stage1 = [

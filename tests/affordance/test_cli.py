@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from graff.affordance.cli import register
 from graff.affordance.dataset import load_manifest
+from graff.cli.affordance import register
 
 
 def parser() -> argparse.ArgumentParser:

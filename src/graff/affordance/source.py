@@ -23,7 +23,6 @@ from __future__ import annotations
 import logging
 from collections import Counter
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -31,11 +30,8 @@ import numpy as np
 from graff.affordance.model import Predictor, load_checkpoint
 from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, render_object_view
 from graff.sim import entities
-from graff.sim.affordance_points import farthest_point_sampling
+from graff.sim.affordance_points import ResetScene, farthest_point_sampling
 from graff.sim.camera import CameraPose, RGBDRenderer, backproject
-
-if TYPE_CHECKING:
-    from graff.sim.grasp_env import GraspEnv
 
 logger = logging.getLogger(__name__)
 
@@ -100,7 +96,7 @@ class PredictedSource:
         self.last_mask: np.ndarray | None = None
         self._renderers: dict[int, tuple[mujoco.MjModel, RGBDRenderer]] = {}
 
-    def points_at_reset(self, env: GraspEnv) -> np.ndarray:
+    def points_at_reset(self, env: ResetScene) -> np.ndarray:
         """(N, 3) object-frame points of the predicted affordance region."""
         position, rotation = env.object_pose()
         scale = env.object_scale
@@ -141,7 +137,7 @@ class PredictedSource:
             self._renderers[key] = (model, RGBDRenderer(model, size, size))
         return self._renderers[key][1]
 
-    def _fall_back(self, reason: str, env: GraspEnv, err: Exception) -> None:
+    def _fall_back(self, reason: str, env: ResetScene, err: Exception) -> None:
         self.fallbacks[reason] += 1
         logger.warning(
             "predicted affordance for %s: %s (%s); fallback used %d time(s)",

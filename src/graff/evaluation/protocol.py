@@ -28,7 +28,7 @@ from graff.io import atomic_write, command_line, write_json
 from graff.objects.asset import ObjectAsset
 from graff.objects.registry import resolve_object
 from graff.sim import task
-from graff.sim.video import FunctionPolicy, Policy
+from graff.sim.policy import Policy
 
 logger = logging.getLogger(__name__)
 
@@ -249,36 +249,6 @@ def mass_scale_grid(
             {"mass_ratio": mass_ratio, "scale_ratio": scale_ratio, **mean_over(per_object.values())}
         )
     return rows
-
-
-# ------------------------------------------------------------------- policies
-def policy_factory(spec: str, deterministic: bool = True) -> tuple[PolicyFactory, dict[str, Any]]:
-    """A policy factory and its training env options from ``spec``.
-
-    ``spec`` is a run directory or checkpoint (a trained PPO policy), ``expert`` (the
-    scripted expert) or ``random``.
-    """
-    if spec == "expert":
-        from graff.baselines.expert import ScriptedExpert
-
-        return ScriptedExpert, {}
-    if spec == "random":
-
-        def random_policy(env: gym.Env) -> Policy:
-            space = env.action_space
-            space.seed(0)
-            return FunctionPolicy(lambda obs: space.sample())
-
-        return random_policy, {}
-    from graff.policy.agent import TrainedPolicy
-
-    trained = TrainedPolicy(spec, deterministic=deterministic)
-
-    def make(env: gym.Env) -> Policy:
-        trained.check_compatible(env.observation_space)
-        return trained
-
-    return make, trained.env_options
 
 
 def write_results(result: dict[str, Any], out: str | Path) -> None:

@@ -9,14 +9,13 @@ tracking), optionally with noise and tracking failures that freeze them.
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
+import mujoco
 import numpy as np
 
+from graff.objects.asset import ObjectAsset
 from graff.sim.camera import CameraPose, project
-
-if TYPE_CHECKING:
-    from graff.sim.grasp_env import GraspEnv
 
 
 def farthest_point_sampling(points: np.ndarray, n: int) -> np.ndarray:
@@ -39,10 +38,28 @@ def farthest_point_sampling(points: np.ndarray, n: int) -> np.ndarray:
     return np.resize(idx, n)
 
 
+class ResetScene(Protocol):
+    """What an affordance source may look at when an episode starts (``GraspEnv`` is one)."""
+
+    @property
+    def model(self) -> mujoco.MjModel: ...
+
+    @property
+    def data(self) -> mujoco.MjData: ...
+
+    @property
+    def asset(self) -> ObjectAsset: ...
+
+    @property
+    def object_scale(self) -> float: ...
+
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 class AffordanceSource(Protocol):
     """Where the N affordance points come from at the start of an episode."""
 
-    def points_at_reset(self, env: GraspEnv) -> np.ndarray:
+    def points_at_reset(self, env: ResetScene) -> np.ndarray:
         """(N, 3) points in the object frame (metres, simulated scale)."""
         ...
 
@@ -54,7 +71,7 @@ class GroundTruthSource:
         self.num_points = num_points
         self._cache: dict[tuple[str, float], np.ndarray] = {}
 
-    def points_at_reset(self, env: GraspEnv) -> np.ndarray:
+    def points_at_reset(self, env: ResetScene) -> np.ndarray:
         asset, scale = env.asset, env.object_scale
         key = (asset.name, scale)
         if key not in self._cache:

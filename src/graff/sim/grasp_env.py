@@ -102,6 +102,9 @@ class GraspEnv(gym.Env):
         render_mode: ``None`` or ``"rgb_array"`` (frames from a fixed third-person camera).
         affordance_source: ``"ground_truth"`` or ``"predicted"`` (the config option), or an
             object giving the affordance points at reset (overrides the configured source).
+        predictor: the source of ``affordance_source="predicted"`` (Stage I's predictor);
+            ``gym.make("graff/Grasp-v0", ...)`` builds it from ``affordance_checkpoint``
+            (:func:`graff.envs.make_grasp_env`), so this layer never imports Stage I.
         **options: fields of :class:`~graff.sim.config.EnvConfig`.
     """
 
@@ -111,6 +114,7 @@ class GraspEnv(gym.Env):
         self,
         render_mode: str | None = None,
         affordance_source: AffordanceSource | str | None = None,
+        predictor: AffordanceSource | None = None,
         **options: Any,
     ) -> None:
         if isinstance(affordance_source, str):  # "ground_truth" / "predicted": a config option
@@ -121,7 +125,7 @@ class GraspEnv(gym.Env):
         self.config = EnvConfig.from_kwargs(**options)
         self.render_mode = render_mode
         self.frame_skip = self.config.frame_skip
-        self.source = affordance_source or self._make_source()
+        self.source = affordance_source or self._make_source(predictor)
         self._truth = GroundTruthSource(self.config.num_affordance_points)
         self._truth_local: np.ndarray | None = None
         self.tracker = PointTracker(
@@ -149,13 +153,14 @@ class GraspEnv(gym.Env):
         self._steps = 0
 
     # ---------------------------------------------------------------- set-up
-    def _make_source(self) -> AffordanceSource:
+    def _make_source(self, predictor: AffordanceSource | None) -> AffordanceSource:
         if self.config.affordance_source == "predicted":
-            from graff.affordance.source import PredictedSource  # Stage I
-
-            return PredictedSource(
-                self.config.affordance_checkpoint, self.config.num_affordance_points
-            )
+            if predictor is None:
+                raise ConfigError(
+                    "affordance_source='predicted' needs Stage I's predictor: make the env "
+                    "with gym.make('graff/Grasp-v0', ...) or pass predictor="
+                )
+            return predictor
         return GroundTruthSource(self.config.num_affordance_points)
 
     def _resolve(self, spec: str | ObjectAsset) -> ObjectAsset:

@@ -2,36 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import imageio.v2 as imageio
 import numpy as np
 
 from graff.sim import task
-
-
-class Policy(Protocol):
-    """Anything that maps an observation to an action, reset at each episode start."""
-
-    def reset(self) -> None: ...
-
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
-
-
-class FunctionPolicy:
-    """A stateless policy from a function ``obs -> action``."""
-
-    def __init__(self, fn: Callable[[dict[str, np.ndarray]], np.ndarray]) -> None:
-        self.fn = fn
-
-    def reset(self) -> None:
-        pass
-
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self.fn(obs)
+from graff.sim.policy import Policy
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | Path, fps: int) -> Path:

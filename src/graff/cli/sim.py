@@ -132,7 +132,7 @@ def _video(args: argparse.Namespace) -> int:
 
 
 def _policy(name: str, env, seed: int):
-    from graff.sim.video import FunctionPolicy
+    from graff.sim.policy import FunctionPolicy
 
     if name == "expert":
         from graff.baselines.expert import ScriptedExpert

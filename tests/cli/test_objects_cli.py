@@ -19,8 +19,8 @@ ROW_KEYS = {"name", "category", "split", "source", "pieces", "affordance_points"
 @pytest.fixture
 def graff_main(monkeypatch, capsys):
     """Run ``graff ARGS`` with only the objects commands wired in; returns (rc, out, err)."""
-    assert "graff.objects.cli" in graff.cli.STAGE_CLIS
-    monkeypatch.setattr(graff.cli, "STAGE_CLIS", ("graff.objects.cli",))
+    assert "graff.cli.objects" in graff.cli.STAGE_CLIS
+    monkeypatch.setattr(graff.cli, "STAGE_CLIS", ("graff.cli.objects",))
 
     def run(*argv: str) -> tuple[int, str, str]:
         rc = graff.cli.main(list(argv))

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from graff.cli.sim import add_task_options, task_options
 from graff.evaluation import metrics
-from graff.sim.cli import add_task_options, task_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -83,8 +83,8 @@ def register_experiment(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from graff.evaluation.experiment import GridSpec, run_grid
-    from graff.evaluation.report import write_report
+    from graff.experiment.grid import GridSpec, run_grid
+    from graff.experiment.report import write_report
 
     spec = GridSpec.from_file(args.grid)
     out = args.out or Path("runs") / spec.name
@@ -96,7 +96,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from graff.evaluation.report import write_report
+    from graff.experiment.report import write_report
 
     print(f"report: {write_report(args.out, videos=not args.no_videos)}")
     return 0
@@ -108,9 +108,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         evaluate,
         mass_scale_grid,
         mean_and_std_over_runs,
-        policy_factory,
         write_results,
     )
+    from graff.experiment.policies import policy_factory
 
     config = EvalConfig(
         episodes=args.episodes,

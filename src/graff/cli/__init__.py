@@ -13,14 +13,14 @@ import os
 import sys
 
 STAGE_CLIS = (
-    "graff.sim.cli",
-    "graff.objects.cli",
-    "graff.affordance.cli",
-    "graff.policy.cli",
-    "graff.evaluation.cli",
-    "graff.baselines.cli",
-    "graff.baselines.demos_cli",
-    "graff.baselines.dapg_cli",
+    "graff.cli.sim",
+    "graff.cli.objects",
+    "graff.cli.affordance",
+    "graff.cli.train",
+    "graff.cli.evaluate",
+    "graff.cli.expert",
+    "graff.cli.demos",
+    "graff.cli.dapg",
     "graff.quickstart",
     "graff.bench",
 )
@@ -57,7 +57,3 @@ def main(argv: list[str] | None = None) -> int:
         # Point stdout at devnull so the interpreter's final flush cannot fail again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE, the shell's status for a closed pipe
-
-
-if __name__ == "__main__":
-    sys.exit(main())

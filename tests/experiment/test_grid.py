@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from graff.evaluation.experiment import GridError, GridSpec, run_grid
-from graff.evaluation.report import write_report
+from graff.experiment.grid import GridError, GridSpec, run_grid
+from graff.experiment.report import write_report
 
 TINY = {
     "name": "tiny",

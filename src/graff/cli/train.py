@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from graff.cli.sim import add_task_options, task_options
 from graff.policy.config import PRESETS, VARIANTS, TrainConfig
-from graff.sim.cli import add_task_options, task_options
 from graff.sim.config import OBS_STREAMS, PRIORS
 
 

@@ -1,6 +1,6 @@
 """Figures and a Markdown report for an experiment grid.
 
-From a grid's output folder (see :mod:`graff.evaluation.experiment`) this writes, under
+From a grid's output folder (see :mod:`graff.experiment.grid`) this writes, under
 ``report/``: bars of success / stability / functionality per method for seen and novel
 objects (as the paper's Fig. 4), training curves of success against samples with the
 samples-to-30 %-success ratio between methods, the mass x scale robustness surface (Fig. 5),
@@ -215,8 +215,9 @@ def record_videos(
     """One MP4 + GIF per episode for each method's seed-0 policy (successes and failures)."""
     import gymnasium as gym
 
-    from graff.evaluation.experiment import METHODS, run_name
-    from graff.evaluation.protocol import evenly_spread_yaws, policy_factory
+    from graff.evaluation.protocol import evenly_spread_yaws
+    from graff.experiment.grid import METHODS, run_name
+    from graff.experiment.policies import policy_factory
     from graff.sim.video import record_episode
 
     videos = []

@@ -182,7 +182,8 @@ def eval_cell(
     spec_dict: dict[str, Any], method: str, seed: int, condition: str, obj: str, out: str
 ) -> str:
     """Evaluate one trained run (or the expert) on one object and condition."""
-    from graff.evaluation.protocol import EvalConfig, evaluate, policy_factory
+    from graff.evaluation.protocol import EvalConfig, evaluate
+    from graff.experiment.policies import policy_factory
 
     spec = GridSpec(**spec_dict)
     path = Path(out) / "evals" / f"{run_name(method, seed)}-{condition}-{obj}.json"
@@ -216,7 +217,8 @@ def eval_cell(
 
 def robustness_cell(spec_dict: dict[str, Any], method: str, out: str) -> str:
     """The mass x scale study of one method's seed-0 policy on the seen objects."""
-    from graff.evaluation.protocol import EvalConfig, mass_scale_grid, policy_factory
+    from graff.evaluation.protocol import EvalConfig, mass_scale_grid
+    from graff.experiment.policies import policy_factory
 
     spec = GridSpec(**spec_dict)
     path = Path(out) / "robustness" / f"{method}.json"

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
+from graff.cli.sim import add_task_options, task_options
 from graff.evaluation import metrics
-from graff.sim.cli import add_task_options, task_options
 
 if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
@@ -108,7 +108,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from graff.evaluation.cli import print_table
+    from graff.cli.evaluate import print_table
     from graff.evaluation.protocol import EvalConfig, evaluate, write_results
 
     if args.video_episodes < 1:

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from graff.objects.cli import add_contactdb_option
+from graff.cli.objects import add_contactdb_option
 
 _OBJECTS_HELP = (
     "objects: built-in names (mug; mug-3 for one seed), contactdb:NAME, asset folders or mesh "
