@@ -10,9 +10,9 @@ Stages (each resumable: a finished stage leaves ``stages/<name>.json`` and is sk
 6. ``shipped``           the policies shipped in ``policies/``: evaluated, one video each
 7. ``report``            figures, tables and episode videos in ``report/report.md``
 
-The default preset (``cpu``) finishes in about a quarter of an hour on a 2-core CPU;
-``--preset paper`` runs the paper's configuration through the same code path (hours to
-days, meant for a GPU machine).
+The default preset (``cpu``) is sized for a 2-core CPU (each stage prints its estimate);
+``--preset paper`` runs the paper's configuration through the same code path (meant for a
+GPU machine).
 """
 
 from __future__ import annotations
@@ -92,8 +92,7 @@ SECONDS_PER = {
     "episode": 0.6,  # one evaluation episode with its stability test
     "video": 6.0,  # record one episode video
 }
-"""Costs behind the time estimates, measured on a quiet 2-core CPU (2026-12-14: the whole
-cpu preset took 4.4 min at 40 images/category, 8 epochs and 8k PPO steps)."""
+"""Costs behind the time estimates, per unit of work on a quiet 2-core CPU."""
 N_SEEN = sum(spec.split == "seen" for spec in CATEGORIES.values())
 
 

@@ -13,10 +13,8 @@ any other method. One run is one policy, usually for one object.
    observations (``obs_noise``): 25 clean demonstrations alone give a policy that drifts
    off them within tens of steps. Demos recorded with action noise (DART, ``graff demos
    record --action-noise 0.03``) need less observation noise and give a cloned policy whose
-   own Gaussian samples still succeed, which the RL phase needs: measured on the cup, BC
-   on plain demos with noise 0.3 succeeded in 30 % of 10 episodes acting with its mean and in
-   none sampling from its Gaussian (std 0.14); on DART demos with noise 0.1 and 200 epochs,
-   40 % and 60 % (std 0.02), and DAPG then reached 51 % against BC's 40 % (100 episodes).
+   own Gaussian samples still succeed, which the RL phase needs (the README's DAPG row has
+   the measurements).
 3. **Fine-tuning** (:class:`DAPG`): DAPG used natural policy gradient; here it is PPO whose
    loss gets, per minibatch, the demo term ``w_k * NLL_demo`` with
    ``NLL_demo = -mean log pi(a_demo | s_demo)`` over a minibatch of demo pairs and

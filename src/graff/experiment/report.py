@@ -3,8 +3,8 @@
 From a grid's output folder (see :mod:`graff.experiment.grid`) this writes, under
 ``report/``: bars of success / stability / functionality per method for seen and novel
 objects (as the paper's Fig. 4), training curves of success against samples with the
-samples-to-30 %-success ratio between methods, the mass x scale robustness surface (Fig. 5),
-videos (MP4 and GIF) of chosen episodes, and ``report.md`` gathering them.
+samples-to-:data:`SUCCESS_LEVEL` ratio between methods, the mass x scale robustness surface
+(Fig. 5), videos (MP4 and GIF) of chosen episodes, and ``report.md`` gathering them.
 """
 
 from __future__ import annotations
@@ -150,7 +150,7 @@ def samples_to_level(curve: tuple[np.ndarray, np.ndarray], level: float) -> floa
 
 def plot_curves(out: Path, methods: list[str], path: Path) -> tuple[Path, dict[str, float | None]]:
     """Success and final hand-affordance distance against samples (mean ± std over seeds);
-    returns the samples each method needed to reach 30 % training success."""
+    returns the samples each method needed to reach :data:`SUCCESS_LEVEL` training success."""
     fig, axes = plt.subplots(1, len(CURVE_COLUMNS), figsize=(11, 3.4))
     to_level: dict[str, float | None] = {}
     for ax, (column, label) in zip(axes, CURVE_COLUMNS.items(), strict=True):
@@ -336,8 +336,8 @@ def _efficiency_sentence(to_level: dict[str, float | None]) -> str:
     others = {m: s for m, s in to_level.items() if m != "graff"}
     if graff_steps is None:
         return (
-            "GRAFF did not reach 30 % training success in this budget, so the paper's "
-            "sample-efficiency ratio (about 3x) cannot be measured here."
+            f"GRAFF did not reach {100 * SUCCESS_LEVEL:.0f} % training success in this budget, "
+            "so the paper's sample-efficiency ratio (about 3x) cannot be measured here."
         )
     parts = []
     for method, steps in others.items():

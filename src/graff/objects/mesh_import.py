@@ -39,9 +39,8 @@ COACD_SETTINGS = {
     "mcts_iterations": 60,
     "seed": 0,
 }
-"""Other CoACD settings: at most 16 pieces (MuJoCo geoms), a coarser search than CoACD's
-defaults (2000, 20, 150), about twice as fast: a torus takes ~1.5 s, a watertight L ~0.1 s,
-an open (non-watertight, remeshed) box ~15 s on one core."""
+"""Other CoACD settings: at most 16 pieces (MuJoCo geoms) and a coarser search than CoACD's
+defaults (2000, 20, 150), for speed."""
 MIN_PIECE_VOLUME = 1e-9
 """Convex pieces smaller than this (m^3, 1 mm^3) are dropped as slivers."""
 

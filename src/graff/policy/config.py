@@ -61,8 +61,7 @@ class PPOConfig:
     torch_threads: int = 1
     """CPU threads of the learner. One keeps results identical across machines (the thread
     count changes floating-point summation order) and, on a few-core machine, keeps the
-    learner's spinning threads off the cores the env workers need: measured on 2 busy cores,
-    a PPO update took 34 s with 2 threads and 3.8 s with 1."""
+    learner's spinning threads off the cores the env workers need (README, Performance)."""
 
     def __post_init__(self) -> None:
         positive = ("n_envs", "n_steps", "n_minibatches", "n_epochs", "checkpoint_every")
