@@ -167,3 +167,46 @@ def test_train_with_negative_steps_is_a_one_line_error(tmp_path, capsys):
     assert main(["train", "--preset", "smoke", "--steps", "0", "--out", str(out)]) == 2
     assert "total_steps must be at least 1 to train, got 0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def _step_info(block, prior, reward=None):
+    env = gym.make(
+        "graff/Grasp-v0", object=block, prior=prior, obs=("proprio", "distances"),
+        **({"reward": reward} if reward else {}),
+    )  # fmt: skip
+    env.reset(seed=0, options={"yaw": 0.0})
+    obs, total, _, _, info = env.step(np.zeros(30, dtype=np.float32))
+    return env.unwrapped, obs, total, info
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.5])
+def test_reward_values_under_each_prior(block, scale):
+    from graff.sim.rewards import chamfer_distance
+
+    env, _, total, info = _step_info(block, "graff", {"affordance": scale})
+    hand, points = env.hand_points(), env.affordance_points()
+    expected = -max(0.0, chamfer_distance(hand, points) - env.config.distance_threshold)
+    assert expected < 0  # the hand starts well away from the block
+    assert info["reward_affordance"] == pytest.approx(expected)
+    assert total == pytest.approx(scale * expected)  # not held: the success term is 0
+
+    env, _, total, info = _step_info(block, "com", {"com": scale})
+    com = env.data.xipos[env._world.object_body]
+    expected = -max(0.0, np.linalg.norm(hand[-1] - com) - env.config.distance_threshold)
+    assert info["reward_com"] == pytest.approx(expected, abs=1e-3)
+    assert total == pytest.approx(scale * info["reward_com"])
+
+    env, _, total, info = _step_info(block, "none")
+    assert total == 0.0 and info["reward_affordance"] == info["reward_com"] == 0.0
+
+
+def test_distances_are_hand_point_major_and_proprio_is_qpos_then_qvel(block):
+    env, obs, _, _ = _step_info(block, "graff")
+    hand, points = env.hand_points(), env.tracker.tracked
+    vectors = obs["distances"].reshape(10, 20, 3)
+    np.testing.assert_allclose(vectors[3, 7], points[7] - hand[3], atol=1e-6)
+    np.testing.assert_allclose(obs["proprio"][:30], env.data.qpos[:30], atol=1e-6)
+    np.testing.assert_allclose(obs["proprio"][30:], env.data.qvel[:30], atol=1e-5)
+    env, obs, _, _ = _step_info(block, "none")
+    com = env.data.xipos[env._world.object_body]
+    np.testing.assert_allclose(obs["distances"], com - env.hand_points()[-1], atol=1e-6)
