@@ -212,3 +212,23 @@ def test_mismatched_demos_are_refused_before_a_run_starts(demo_file, tmp_path, o
     with pytest.raises(DemoMismatchError, match=message):
         train_dapg(load_demos(demo_file), _config(**overrides), tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_with_lambda0_zero_a_dapg_update_is_a_ppo_update():
+    from stable_baselines3 import PPO
+
+    def learn(cls, **extra):
+        venv = DummyVecEnv([PointEnv])
+        model = cls(
+            "MultiInputPolicy", venv, n_steps=16, batch_size=8, n_epochs=2,
+            policy_kwargs={"net_arch": [16]}, seed=0, device="cpu", **extra,
+        )  # fmt: skip
+        model.set_logger(Logger(folder=None, output_formats=[]))
+        model.learn(total_timesteps=16)  # one rollout, one train() call
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    dapg = learn(DAPG, demos=_demo_data(), dapg=DAPGConfig(0.0, LAMBDA1, demo_batch_size=16))
+    ppo = learn(PPO)
+    assert len(dapg) == len(ppo)
+    for mine, theirs in zip(dapg, ppo, strict=True):
+        th.testing.assert_close(mine, theirs)
