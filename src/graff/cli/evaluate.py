@@ -81,6 +81,14 @@ def register_experiment(subparsers: argparse._SubParsersAction) -> None:
     report.add_argument("--no-videos", action="store_true", help="skip recording videos")
     report.set_defaults(func=_report)
 
+    results = subparsers.add_parser(
+        "results",
+        help="write docs/results.md from results/*.json (each figure with its command)",
+    )
+    results.add_argument("--results", type=Path, default=Path("results"), help="folder of JSON")
+    results.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    results.set_defaults(func=_results)
+
 
 def _experiment(args: argparse.Namespace) -> int:
     from graff.experiment.grid import GridSpec, run_grid
@@ -92,6 +100,13 @@ def _experiment(args: argparse.Namespace) -> int:
     print(f"results: {table}")
     if not args.no_report:
         print(f"report: {write_report(out)}")
+    return 0
+
+
+def _results(args: argparse.Namespace) -> int:
+    from graff.experiment.results_doc import write_results_doc
+
+    print(f"wrote {write_results_doc(args.results, args.out)}")
     return 0
 
 

@@ -1,0 +1,32 @@
+"""docs/results.md is rendered from results/*.json, commands included."""
+
+from __future__ import annotations
+
+import json
+
+from graff.cli import main
+
+
+def test_results_doc_shows_each_file_with_its_command(tmp_path):
+    results = tmp_path / "results"
+    results.mkdir()
+    evaluation = {
+        "command": "graff evaluate runs/g --episodes 100 --out x",
+        "per_object": {
+            "mug": {"episodes": 100, "success": 0.83, "stability": 0.5, "functionality": None}
+        },
+        "mean": {"episodes": 100, "success": 0.83, "stability": 0.5, "functionality": None},
+    }
+    (results / "graff_mug.json").write_text(json.dumps(evaluation))
+    (results / "bench.json").write_text(json.dumps({"command": "graff bench", "env": {"raw": 1.5}}))
+    out = tmp_path / "results.md"
+    assert main(["results", "--results", str(results), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "## graff_mug" in text and "`graff evaluate runs/g --episodes 100 --out x`" in text
+    assert "| mug | 100 | 83 | 50 | - |" in text
+    assert "## bench" in text and "| raw | 1.5 |" in text
+
+
+def test_no_results_is_an_error(tmp_path, capsys):
+    assert main(["results", "--results", str(tmp_path), "--out", str(tmp_path / "r.md")]) == 2
+    assert "no results/*.json" in capsys.readouterr().err
