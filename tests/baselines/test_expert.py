@@ -115,3 +115,19 @@ def test_rehearsing_leaves_the_episode_as_executing_the_plan_would(block: Object
 def test_rehearsals_must_be_non_negative() -> None:
     with pytest.raises(ValueError, match="rehearsals"):
         ExpertConfig(rehearsals=-1)
+
+
+def test_phases_follow_each_other_in_order(block: ObjectAsset) -> None:
+    from graff.baselines.expert import Phase
+
+    env = gym.make("graff/Grasp-v0", object=block)
+    obs, _ = env.reset(seed=0, options={"yaw": 0.0})
+    expert = ScriptedExpert(env, ExpertConfig(rehearsals=0))
+    expert.reset()
+    seen = []
+    for _ in range(task.episode_steps(env)):
+        obs, *_ = env.step(expert.act(obs))
+        if not seen or seen[-1] is not expert.phase:
+            seen.append(expert.phase)
+    env.close()
+    assert seen == list(Phase)

@@ -31,6 +31,7 @@ two wrist joints (``mj_jac`` on a point of the palm), solved on a scratch
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -86,6 +87,18 @@ def _default_closed() -> dict[str, float]:
 
 def _default_squeeze() -> dict[str, float]:
     return _hand((1.6, 1.0, 0.6), (1.0, 0.5, 0.0, 0.0, 0.0))
+
+
+class Phase(enum.Enum):
+    """The expert's phases, in order; each lasts its ``ExpertConfig`` ``*_steps``."""
+
+    APPROACH = "approach"  # arm to the pre-grasp pose above the grasp
+    DESCEND = "descend"  # down to the grasp pose, hand open
+    SETTLE = "settle"  # wait for the arm to arrive
+    CLOSE = "close"  # thumb leads, fingers follow, along the open -> via -> closed path
+    SQUEEZE = "squeeze"  # distal joints flex, thumb presses on
+    LIFT = "lift"  # raise the grasp, cancelling the servos' sag under the load
+    HOLD = "hold"  # keep the lifted grasp to the end of the episode
 
 
 @dataclass(frozen=True)
@@ -183,6 +196,18 @@ class ExpertConfig:
     def __post_init__(self) -> None:
         if self.rehearsals < 0:
             raise ValueError(f"rehearsals must be >= 0, got {self.rehearsals}")
+
+    def phase_at(self, step: int) -> Phase:
+        """The phase of the grasp at ``step`` of the episode."""
+        ends = (
+            (Phase.APPROACH, self.approach_steps),
+            (Phase.DESCEND, self.approach_steps + self.descend_steps),
+            (Phase.SETTLE, self.close_start),
+            (Phase.CLOSE, self.close_start + self.close_steps),
+            (Phase.SQUEEZE, self.lift_start),
+            (Phase.LIFT, self.lift_start + self.lift_steps),
+        )
+        return next((phase for phase, end in ends if step < end), Phase.HOLD)
 
     @property
     def close_start(self) -> int:
@@ -480,6 +505,7 @@ class ScriptedExpert:
         self.env = env
         self.config = config or ExpertConfig()
         self.plan: GraspPlan | None = None
+        self.phase = Phase.APPROACH
         self._model: mujoco.MjModel | None = None
         self._ik: _ArmIK | None = None
         self._hand: HandGeometry | None = None
@@ -498,6 +524,7 @@ class ScriptedExpert:
             rehearsed = candidates[: self.config.rehearsals]
             plan = next((c for c in rehearsed if self._rehearse(c)), candidates[0])
         self._step = 0
+        self.phase = Phase.APPROACH
         self.plan = plan
         qpos = base.data.qpos.copy()
         self._q_start = qpos[self._ik.qpos_adr].copy()
@@ -626,6 +653,7 @@ class ScriptedExpert:
         base = self.env.unwrapped
         t = self._step
         self._step += 1
+        self.phase = cfg.phase_at(t)
         progress = min(max((t - cfg.close_start + 1) / cfg.close_steps, 0.0), 1.0)
         squeezing = _ramp(t - cfg.close_start - cfg.close_steps, cfg.squeeze_steps)
         lead = cfg.thumb_lead
@@ -635,7 +663,7 @@ class ScriptedExpert:
             self._thumb_progress(plan.thumb_stop + cfg.thumb_squeeze)
             - self._thumb_progress(plan.thumb_stop)
         )
-        if t < cfg.approach_steps:
+        if self.phase is Phase.APPROACH:
             s = _ramp(t, cfg.approach_steps)
             self._q_cmd = (1 - s) * self._q_start + s * self._q_pregrasp
         else:
