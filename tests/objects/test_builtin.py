@@ -57,8 +57,13 @@ def test_builds_a_valid_compact_asset(category: str, seed: int) -> None:
     assert min(asset.extents) >= 0.005
 
 
+def _longest(asset) -> float:
+    """Longest side of the object's oriented box (its axis-aligned one grows with its turn)."""
+    return float(max(asset.visual.bounding_box_oriented.primitive.extents))
+
+
 def test_sizes_are_household_sizes() -> None:
-    longest = {name: max(built(name, 0).extents) for name in NAMES}
+    longest = {name: _longest(built(name, 0)) for name in NAMES}
     for name, (lo, hi) in {
         "mug": (0.1, 0.13),
         "hammer": (0.24, 0.29),
