@@ -318,11 +318,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from graff.io import write_json
+    from graff.io import command_line, write_json
 
     if args.steps < 100:
         raise ValueError(f"--steps must be >= 100, got {args.steps}")
-    results = run(tuple(args.only), args.steps, args.object, args.preset)
+    results = {
+        "command": command_line(),
+        **run(tuple(args.only), args.steps, args.object, args.preset),
+    }
     if args.out:
         write_json(args.out, results)
     if args.json:
