@@ -7,7 +7,7 @@ export MUJOCO_GL ?= egl
 
 STAMP := $(VENV)/.installed
 
-.PHONY: setup quickstart test bench lint
+.PHONY: setup quickstart test test-slow bench lint
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ quickstart: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/pytest -q
+
+test-slow: $(STAMP)
+	$(VENV)/bin/pytest -q -m slow
 
 bench: $(STAMP)
 	$(VENV)/bin/graff bench --out results/bench.json

@@ -3,7 +3,7 @@
 The folder is a run directory that :class:`graff.policy.agent.TrainedPolicy` (and so
 ``graff evaluate``) loads as it is::
 
-    model.zip         the SB3 policy (optimiser state dropped: the policy alone)
+    model.zip         the SB3 policy (with an empty optimiser: the policy alone)
     normalizer.pkl    observation-normaliser statistics
     config.json       the training config, env options, seed and command
     training.json     env steps and wall-clock seconds of training (when the run has it)
@@ -43,11 +43,13 @@ def export_policy(
             raise FileNotFoundError(f"{model_path}: no such checkpoint")
         obs_rms = pickle.loads(model_path.with_suffix(".pkl").read_bytes())["obs_rms"]
     model = PPO.load(model_path, device="cpu")
+    optimizer = model.policy.optimizer  # shipped without its state: a policy, not a run
+    model.policy.optimizer = type(optimizer)(model.policy.parameters(), **optimizer.defaults)
     out.mkdir(parents=True, exist_ok=True)
 
     def save(tmp: Path) -> None:
         with tmp.open("wb") as f:
-            model.save(f, exclude=["policy.optimizer"])
+            model.save(f)
 
     atomic_write(out / "model.zip", save)
     payload = pickle.dumps({"obs_rms": obs_rms})
