@@ -19,3 +19,14 @@ def test_training_benchmark_compares_ppo_with_the_same_envs_alone():
 def test_unknown_benchmarks_are_refused():
     with pytest.raises(ValueError, match=r"unknown benchmark\(s\) \['gpu'\]"):
         run(("gpu",))
+
+
+def test_env_benchmark_compares_fast_physics_with_paper_physics():
+    from graff.bench import env_benchmark, format_env
+
+    result = env_benchmark(steps=100)
+    assert result["physics"] == "fast" and result["action_mode"] == "delta"
+    assert result["raw_physics_steps_per_s"] > 0 and result["raw_physics_paper_steps_per_s"] > 0
+    ratio = result["raw_physics_steps_per_s"] / result["raw_physics_paper_steps_per_s"]
+    assert result["ratio_raw_vs_paper_physics"] == pytest.approx(ratio)
+    assert "physics='paper'" in format_env(result)

@@ -76,8 +76,9 @@ def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepp
     start_state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, base.data, start_state, spec)
     start_ctrl = base.data.ctrl.copy()
-    delta = base.config.action_mode == "delta"
-    span = base.config.action_delta * (high - low)
+    config = getattr(base, "config", None)  # graff's env; Adroit's own has absolute targets
+    delta = config is not None and config.action_mode == "delta"
+    span = (config.action_delta if delta else 1.0) * (high - low)
 
     def step(i: int) -> None:
         if delta:
