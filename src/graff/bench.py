@@ -76,13 +76,15 @@ def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepp
     start_state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, base.data, start_state, spec)
     start_ctrl = base.data.ctrl.copy()
+    from graff.sim.grasp_env import delta_targets
+
     config = getattr(base, "config", None)  # graff's env; Adroit's own has absolute targets
     delta = config is not None and config.action_mode == "delta"
     span = (config.action_delta if delta else 1.0) * (high - low)
 
     def step(i: int) -> None:
         if delta:
-            data.ctrl[:] = np.clip(data.ctrl + actions[i] * span, low, high)
+            data.ctrl[:] = delta_targets(data.ctrl, actions[i], span, low, high)
         else:
             data.ctrl[:] = low + (actions[i] + 1.0) * 0.5 * (high - low)
         mujoco.mj_step(model, data, nstep=frame_skip)

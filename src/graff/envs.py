@@ -10,31 +10,29 @@ from __future__ import annotations
 
 from typing import Any
 
-from graff.sim.config import ConfigError, EnvConfig
+from graff.sim.config import EnvConfig
 from graff.sim.grasp_env import GraspEnv
 
 
 def make_grasp_env(
     render_mode: str | None = None, affordance_source: Any = None, **options: Any
 ) -> GraspEnv:
-    """Build ``GraspEnv``; with ``affordance_source="predicted"``, with Stage I's predictor."""
-    wanted = affordance_source if isinstance(affordance_source, str) else None
-    wanted = wanted or options.get("affordance_source")
+    """Build ``GraspEnv``; with ``affordance_source="predicted"``, with Stage I's predictor.
+
+    ``affordance_source`` is the config option (a string) or an object giving the points,
+    which ``GraspEnv`` takes as it is.
+    """
+    if isinstance(affordance_source, str):
+        options["affordance_source"] = affordance_source
+    elif affordance_source is not None:
+        return GraspEnv(render_mode=render_mode, affordance_source=affordance_source, **options)
+    config = EnvConfig.from_kwargs(**options)  # bad options fail here, with their message
     predictor = None
-    if wanted == "predicted":
-        checkpoint = options.get("affordance_checkpoint")
-        if not checkpoint:
-            raise ConfigError("affordance_source='predicted' needs affordance_checkpoint=PATH")
+    if config.affordance_source == "predicted":
         from graff.affordance.source import PredictedSource  # Stage I: torch, only if asked
 
-        points = options.get("num_affordance_points", EnvConfig.num_affordance_points)
-        predictor = PredictedSource(checkpoint, points)
-    return GraspEnv(
-        render_mode=render_mode,
-        affordance_source=affordance_source,
-        predictor=predictor,
-        **options,
-    )
+        predictor = PredictedSource(config.affordance_checkpoint, config.num_affordance_points)
+    return GraspEnv(render_mode=render_mode, predictor=predictor, **options)
 
 
 make_grasp_env.metadata = GraspEnv.metadata  # type: ignore[attr-defined]  (read by gym.make)

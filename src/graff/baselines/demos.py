@@ -2,7 +2,7 @@
 
 :func:`record_demos` runs :class:`~graff.baselines.expert.ScriptedExpert` on each object at
 random yaws and keeps the successful episodes only (object held off the table for the last
-50 steps, :func:`graff.evaluation.metrics.grasp_success`), until it has ``per_object`` of
+50 steps, :func:`graff.sim.task.episode_success`), until it has ``per_object`` of
 them per object or has made ``max_attempts`` attempts. :func:`load_demos` reads a file back.
 
 File layout (format ``graff-demos``, version :data:`FORMAT_VERSION`)::
@@ -47,8 +47,8 @@ from gymnasium import spaces
 
 import graff
 from graff.baselines.expert import ScriptedExpert
-from graff.evaluation.metrics import HOLD_STEPS, grasp_success
 from graff.io import atomic_write
+from graff.sim.task import HOLD_STEPS, episode_success
 
 logger = logging.getLogger(__name__)
 
@@ -357,7 +357,7 @@ def record_demos(
                 episode = _demonstrate(
                     environment, expert, episode_seed, yaw, options, action_noise
                 )
-                if grasp_success(episode.success, HOLD_STEPS):
+                if episode_success(episode.success, HOLD_STEPS):
                     kept += 1
                     yield episode
             environment.close()

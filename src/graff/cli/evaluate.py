@@ -30,32 +30,55 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scale-ratios", type=float, nargs="+", help="s/s0 grid (with masses)")
     parser.add_argument("--affordance-source", choices=("ground_truth", "predicted"))
     parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
-    parser.add_argument(
-        "--functional-threshold",
-        type=float,
-        default=metrics.FUNCTIONAL_DISTANCE_M,
-        help="Chamfer distance (m) below which a grasp is functional",
-    )
-    parser.add_argument(
-        "--force",
-        type=float,
-        default=metrics.PERTURBATION_FORCE_N,
-        help="perturbation force (N) of the stability test",
-    )
-    parser.add_argument(
-        "--stability-protocol",
-        choices=metrics.STABILITY_PROTOCOLS,
-        default="frozen",
-        help="frozen: controls held, each push from the end state (the paper's text); "
-        "policy: the policy acts through the six pushes in turn (the authors' code)",
-    )
-    parser.add_argument("--no-stability", action="store_true", help="skip the stability test")
+    add_protocol_options(parser)
     add_task_options(parser)
     parser.add_argument("--out", type=Path, help="write results.json and episodes.csv here")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--no-progress", action="store_true")
     parser.set_defaults(func=_evaluate)
     register_experiment(subparsers)
+
+
+def add_protocol_options(parser: argparse.ArgumentParser) -> None:
+    """The evaluation protocol's options (``EvalConfig``'s fields other than episodes/seed)."""
+    from graff.evaluation.protocol import EvalConfig
+
+    parser.add_argument(
+        "--functional-threshold",
+        type=float,
+        default=EvalConfig.functional_threshold,
+        metavar="M",
+        help="Chamfer distance (m) below which a successful grasp is functional "
+        f"(default: {EvalConfig.functional_threshold})",
+    )
+    parser.add_argument(
+        "--force",
+        type=float,
+        default=EvalConfig.force,
+        help=f"push of the stability test in N (default: {EvalConfig.force})",
+    )
+    parser.add_argument(
+        "--stability-protocol",
+        choices=metrics.STABILITY_PROTOCOLS,
+        default=EvalConfig.stability_protocol,
+        help="frozen: controls held, each push from the end state (the paper's text); "
+        "policy: the policy acts through the six pushes in turn (the authors' code)",
+    )
+    parser.add_argument("--no-stability", action="store_true", help="skip the stability test")
+
+
+def eval_config(args: argparse.Namespace):  # -> EvalConfig (imported lazily)
+    """``EvalConfig`` from ``--episodes``, ``--seed`` and :func:`add_protocol_options`' flags."""
+    from graff.evaluation.protocol import EvalConfig
+
+    return EvalConfig(
+        episodes=args.episodes,
+        seed=args.seed,
+        force=args.force,
+        functional_threshold=args.functional_threshold,
+        stability=not args.no_stability,
+        stability_protocol=args.stability_protocol,
+    )
 
 
 def register_experiment(subparsers: argparse._SubParsersAction) -> None:
@@ -119,7 +142,6 @@ def _report(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from graff.evaluation.protocol import (
-        EvalConfig,
         evaluate,
         mass_scale_grid,
         mean_and_std_over_runs,
@@ -127,14 +149,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     )
     from graff.experiment.policies import policy_factory
 
-    config = EvalConfig(
-        episodes=args.episodes,
-        seed=args.seed,
-        force=args.force,
-        functional_threshold=args.functional_threshold,
-        stability=not args.no_stability,
-        stability_protocol=args.stability_protocol,
-    )
+    config = eval_config(args)
     if bool(args.mass_ratios) != bool(args.scale_ratios):
         raise ValueError("give both --mass-ratios and --scale-ratios for the robustness grid")
     results = []

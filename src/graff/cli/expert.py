@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
+from graff.cli.evaluate import add_protocol_options
 from graff.cli.sim import add_task_options, task_options
-from graff.evaluation import metrics
 
 if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
@@ -56,28 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--mass", type=float, default=None, help="object mass in kg (default: the object's)"
     )
-    run.add_argument(
-        "--force",
-        type=float,
-        default=metrics.PERTURBATION_FORCE_N,
-        help=f"stability push in N (default: {metrics.PERTURBATION_FORCE_N})",
-    )
-    run.add_argument(
-        "--functional-threshold",
-        type=float,
-        default=metrics.FUNCTIONAL_DISTANCE_M,
-        metavar="M",
-        help=f"functionality distance threshold in m (default: {metrics.FUNCTIONAL_DISTANCE_M})",
-    )
-    run.add_argument("--no-stability", action="store_true", help="skip the stability test (faster)")
+    add_protocol_options(run)
     add_task_options(run)
-    run.add_argument(
-        "--stability-protocol",
-        choices=metrics.STABILITY_PROTOCOLS,
-        default="frozen",
-        help="frozen: controls held, each push from the end state (the paper's text); "
-        "policy: the policy acts through the six pushes in turn (the authors' code)",
-    )
     run.add_argument(
         "--rehearsals",
         type=int,
@@ -108,20 +88,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from graff.cli.evaluate import print_table
-    from graff.evaluation.protocol import EvalConfig, evaluate, write_results
+    from graff.cli.evaluate import eval_config, print_table
+    from graff.evaluation.protocol import evaluate, write_results
 
     if args.video_episodes < 1:
         raise ValueError(f"--video-episodes must be >= 1, got {args.video_episodes}")
     expert = ExpertConfig(rehearsals=args.rehearsals)
-    config = EvalConfig(
-        episodes=args.episodes,
-        seed=args.seed,
-        force=args.force,
-        functional_threshold=args.functional_threshold,
-        stability=not args.no_stability,
-        stability_protocol=args.stability_protocol,
-    )
+    config = eval_config(args)
     options: dict[str, Any] = {} if args.mass is None else {"mass": args.mass}
     options.update(task_options(args))
     result = {

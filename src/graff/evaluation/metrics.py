@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graff.sim.task import HOLD_STEPS, episode_success
+from graff.sim.task import HOLD_STEPS  # noqa: F401  (the success metric's names, defined there)
+from graff.sim.task import episode_success as grasp_success  # noqa: F401
 
 PERTURBATION_FORCE_N = 1.0
 PERTURBATION_STEPS = 50
@@ -27,11 +28,6 @@ FUNCTIONAL_DISTANCE_M = 0.06
 
 
 STABILITY_PROTOCOLS = ("frozen", "policy")
-
-
-def grasp_success(held: Sequence[bool], hold_steps: int = HOLD_STEPS) -> bool:
-    """True when the last ``hold_steps`` entries of the per-step ``held`` flags are all True."""
-    return episode_success(held, hold_steps)
 
 
 def grasp_functional(success: bool, affordance_distance: float, threshold: float) -> bool:

@@ -42,7 +42,7 @@ class EvalConfig:
 
     episodes: int = 100
     seed: int = 0
-    hold_steps: int = metrics.HOLD_STEPS
+    hold_steps: int = task.HOLD_STEPS
     force: float = metrics.PERTURBATION_FORCE_N
     perturb_steps: int = metrics.PERTURBATION_STEPS
     functional_threshold: float = metrics.FUNCTIONAL_DISTANCE_M
@@ -84,7 +84,7 @@ def run_episode(
         held.append(bool(info["held"]))
         total += float(reward)
         done = terminated or truncated
-    success = metrics.grasp_success(held, config.hold_steps) and not info["unstable"]
+    success = task.episode_success(held, config.hold_steps) and not info["unstable"]
     stable = False
     if success and config.stability:
         if config.stability_protocol == "policy":

@@ -23,6 +23,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """Named variants of the ``graff`` prior; other priors take only ``full``."""
 
 
+NETWORKS = ("graff", "mlp")
+"""``graff``: the paper's network (shared extractor, then actor and critic heads); ``mlp``:
+SB3's own multi-input network (observations flattened, NatureCNN over an image) with
+separate actor and critic MLPs of ``net_width`` units, two layers each
+(:func:`graff.policy.network.policy_kwargs`)."""
+
+
 class TrainConfigError(ValueError):
     """A training option is unknown or inconsistent."""
 
@@ -54,7 +61,7 @@ class PPOConfig:
     """Scale rewards by the running std of the discounted return (SB3's VecNormalize, as
     the authors' code does); the learner's view only, episode statistics stay raw."""
     network: str = "graff"
-    """``graff`` (the paper's network) or ``mlp`` (see ``graff.policy.network.NETWORKS``)."""
+    """One of :data:`NETWORKS`."""
     net_width: int = 512
     """Units per layer of the ``mlp`` network's actor and critic."""
     device: str = "auto"
@@ -73,8 +80,9 @@ class PPOConfig:
             raise TrainConfigError(
                 f"total_steps must be a non-negative integer, got {self.total_steps!r}"
             )
-        if self.network not in ("graff", "mlp"):
-            raise TrainConfigError(f"unknown network {self.network!r}; allowed: graff, mlp")
+        if self.network not in NETWORKS:
+            allowed = ", ".join(NETWORKS)
+            raise TrainConfigError(f"unknown network {self.network!r}; allowed: {allowed}")
         if not self.learning_rate > 0:
             raise TrainConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.n_workers is not None and not 1 <= self.n_workers <= self.n_envs:

@@ -28,21 +28,14 @@ def export_policy(
     evaluation: str | Path | None = None,
 ) -> Path:
     """Copy a run's final policy (or ``checkpoint``, a ``checkpoints/step_N.zip``) to ``out``."""
-    from stable_baselines3 import PPO
+    from graff.policy.agent import TrainedPolicy
 
     run, out = Path(run), Path(out)
     config = read_json(run / "config.json", "run config (is this a graff run directory?)")
-    if checkpoint is None:
-        model_path, stats = run / "model.zip", run / "normalizer.pkl"
-        if not model_path.is_file():
-            raise FileNotFoundError(f"{model_path}: no final policy (give --checkpoint)")
-        obs_rms = pickle.loads(stats.read_bytes())["obs_rms"] if stats.is_file() else None
-    else:
-        model_path = Path(checkpoint)
-        if not model_path.is_file():
-            raise FileNotFoundError(f"{model_path}: no such checkpoint")
-        obs_rms = pickle.loads(model_path.with_suffix(".pkl").read_bytes())["obs_rms"]
-    model = PPO.load(model_path, device="cpu")
+    source = run if checkpoint is None else Path(checkpoint)
+    policy = TrainedPolicy(source)  # resolves the model and normaliser files, as evaluation does
+    model, obs_rms = policy.model, policy.obs_rms
+    model_path = source / "model.zip" if checkpoint is None else source
     optimizer = model.policy.optimizer  # shipped without its state: a policy, not a run
     model.policy.optimizer = type(optimizer)(model.policy.parameters(), **optimizer.defaults)
     out.mkdir(parents=True, exist_ok=True)

@@ -13,6 +13,8 @@ import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from graff.policy.config import NETWORKS
+
 STATE_KEYS = ("proprio", "distances")
 HIDDEN = 512
 
@@ -62,14 +64,8 @@ class GraffExtractor(BaseFeaturesExtractor):
         return torch.cat(parts, dim=1)
 
 
-NETWORKS = ("graff", "mlp")
-"""``graff``: the paper's network (shared extractor, then actor and critic heads);
-``mlp``: SB3's own multi-input network (observations flattened, NatureCNN over an image)
-with separate actor and critic MLPs of ``width`` units, two layers each."""
-
-
 def policy_kwargs(network: str = "graff", width: int = HIDDEN) -> dict:
-    """``policy_kwargs`` for SB3's ``MultiInputPolicy`` (see :data:`NETWORKS`)."""
+    """``policy_kwargs`` for SB3's ``MultiInputPolicy`` (see ``graff.policy.config.NETWORKS``)."""
     if network == "graff":
         return {
             "features_extractor_class": GraffExtractor,

@@ -297,8 +297,8 @@ class GraspEnv(gym.Env):
         """The actuator controls an action in [-1, 1] commands (the targets, in ``delta`` mode
         moved from the current ones), clipped to the control range."""
         if self.config.action_mode == "delta":
-            return np.clip(
-                self._target + action * self._delta_span, self._ctrl_low, self._ctrl_high
+            return delta_targets(
+                self._target, action, self._delta_span, self._ctrl_low, self._ctrl_high
             )
         return self._ctrl_low + (action + 1.0) * self._ctrl_half_span
 
@@ -644,6 +644,13 @@ class _State(NamedTuple):
     """Chamfer distance hand points to the source's affordance points (the reward's)."""
     affordance_distance: float
     """Chamfer distance hand points to the ground-truth affordance points (NaN if unknown)."""
+
+
+def delta_targets(
+    targets: np.ndarray, action: np.ndarray, span: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    """``delta`` actions: targets moved by ``action * span``, clipped to [low, high]."""
+    return np.clip(targets + action * span, low, high)
 
 
 def _subtree_mask(model: mujoco.MjModel, root: int) -> np.ndarray:
