@@ -6,8 +6,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from graff.objects.asset import ObjectAsset, is_convex_piece
-from graff.objects.builtin import CATEGORIES, builtin_names, make_builtin
+from graff.objects.asset import ObjectAsset, is_convex_piece, rest_extents
+from graff.objects.builtin import (
+    CATEGORIES,
+    MIN_GRIP_THICKNESS,
+    PAPER_EXTENTS_CM,
+    SIZE_TOLERANCE,
+    builtin_names,
+    make_builtin,
+)
 from graff.sim.entities import OBJECT_BODY, add_object, add_table
 
 SEEN = {"apple", "cell_phone", "cup", "door_knob", "flashlight", "hammer", "knife",
@@ -52,31 +59,42 @@ def test_builds_a_valid_compact_asset(category: str, seed: int) -> None:
     lo, hi = asset.visual.bounds
     assert lo[2] == pytest.approx(0.0, abs=1e-6), "rests at z = 0"
     np.testing.assert_allclose((lo[:2] + hi[:2]) / 2, 0.0, atol=1e-6)
-    assert max(asset.extents[:2]) <= 0.30, "fits the arm's reach"
-    assert asset.extents[2] <= 0.16
+    assert asset.rest_extents[0] <= 0.48, "about the paper's pan at most"
+    assert asset.extents[2] <= 0.23
     assert min(asset.extents) >= 0.005
 
 
-def _longest(asset) -> float:
-    """Longest side of the object's oriented box (its axis-aligned one grows with its turn)."""
-    return float(max(asset.visual.bounding_box_oriented.primitive.extents))
+@pytest.mark.parametrize("category", sorted(SEEN))
+def test_typical_instances_have_the_papers_sizes(category: str) -> None:
+    spec = CATEGORIES[category]
+    extents = rest_extents(np.vstack([p.mesh.vertices for p in spec.design(spec.typical())]))
+    target = np.array(PAPER_EXTENTS_CM[category]) / 100
+    np.testing.assert_allclose(extents, target, rtol=SIZE_TOLERANCE)
 
 
-def test_sizes_are_household_sizes() -> None:
-    longest = {name: _longest(built(name, 0)) for name in NAMES}
-    for name, (lo, hi) in {
-        "mug": (0.1, 0.13),
-        "hammer": (0.24, 0.29),
-        "knife": (0.2, 0.26),
-        "pan": (0.26, 0.3),
-        "pencil": (0.17, 0.2),
-        "apple": (0.07, 0.09),
-        "cell_phone": (0.14, 0.16),
-        "axe": (0.25, 0.3),
-    }.items():
-        assert lo <= longest[name] <= hi, name
-    mug = built("mug", 0)
-    assert 0.08 <= mug.extents[2] <= 0.1
+def test_instances_vary_around_the_typical_size() -> None:
+    longest = [built("mug", seed).rest_extents[0] for seed in SEEDS]
+    assert len(set(np.round(longest, 4))) == len(SEEDS)
+    np.testing.assert_allclose(longest, PAPER_EXTENTS_CM["mug"][0] / 100, rtol=0.25)
+
+
+def test_rest_extents_do_not_depend_on_the_turn() -> None:
+    phone = built("cell_phone", 0)
+    np.testing.assert_allclose(phone.rest_extents, rest_extents(phone.visual.vertices @ _yaw(0.7)))
+    assert phone.rest_extents[2] == pytest.approx(np.ptp(phone.visual.vertices[:, 2]))
+
+
+def _yaw(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize("category", sorted(NOVEL))
+def test_novel_parts_the_hand_closes_on_are_not_thinner_than_the_papers(category: str) -> None:
+    spec = CATEGORIES[category]
+    grips = [p.mesh for p in spec.design(spec.typical()) if p.functional]
+    thinnest = min(min(m.bounding_box_oriented.primitive.extents) for m in grips)
+    assert thinnest >= MIN_GRIP_THICKNESS * 0.97
 
 
 @pytest.mark.parametrize("category", LYING)

@@ -163,6 +163,18 @@ class ObjectAsset:
         """Axis-aligned size of the visual mesh, metres (before ``scale``)."""
         return np.asarray(self.visual.extents)
 
+    @property
+    def rest_extents(self) -> np.ndarray:
+        """Size of the object at rest, longest first, metres (before ``scale``): its
+        footprint's smallest enclosing rectangle and its height, whatever its yaw."""
+        return rest_extents(np.asarray(self.visual.vertices))
+
+    @property
+    def coverage(self) -> float:
+        """Share of the surface area in the affordance region (contact > 0.5); 0 without
+        a contact map. Each vertex carries a third of its faces' area."""
+        return contact_coverage(self.visual, self.contact)
+
     def summary(self) -> dict:
         """A JSON-friendly one-row description (used by ``graff objects list``)."""
         return {
@@ -176,6 +188,8 @@ class ObjectAsset:
             "mass": self.mass,
             "scale": self.scale,
             "extents_m": [round(float(e), 4) for e in self.extents],
+            "rest_extents_cm": [round(100 * float(e), 1) for e in self.rest_extents],
+            "coverage": round(self.coverage, 3),
             "yaw_range_deg": list(self.yaw_range_deg),
         }
 
@@ -254,6 +268,23 @@ class ObjectAsset:
 
 
 # ---------------------------------------------------------------------- helpers
+def rest_extents(vertices: np.ndarray) -> np.ndarray:
+    """Extents (3,) of points resting on z, longest first: the smallest rectangle around
+    their xy footprint and their height."""
+    vertices = np.asarray(vertices, dtype=float)
+    _, rectangle = trimesh.bounds.oriented_bounds_2D(vertices[:, :2])
+    return np.sort(np.append(rectangle, np.ptp(vertices[:, 2])))[::-1]
+
+
+def contact_coverage(mesh: trimesh.Trimesh, contact: np.ndarray | None) -> float:
+    """Share of ``mesh``'s surface area whose per-vertex ``contact`` exceeds 0.5 (0 if None)."""
+    if contact is None:
+        return 0.0
+    area = np.zeros(len(mesh.vertices))
+    np.add.at(area, np.asarray(mesh.faces).ravel(), np.repeat(mesh.area_faces / 3, 3))
+    return float(area[np.asarray(contact) > AFFORDANCE_THRESHOLD].sum() / area.sum())
+
+
 def check_yaw_range(yaw_range: tuple[float, float] | list[float]) -> None:
     """Raise :class:`AssetError` unless ``yaw_range`` is (low, high) in [0, 360], low < high."""
     values = tuple(yaw_range)

@@ -47,6 +47,10 @@ X_AXIS, Y_AXIS, Z_AXIS = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 class CategorySpec:
     """A built-in category: its split, what people hold, colour and parametric generator.
 
+    The generator draws a design and ``scale`` enlarges it uniformly, as the GRAFF authors
+    scaled the ContactDB scans (1.2x to 1.8x): a typical seen instance has the extents of
+    the paper's object (:data:`PAPER_EXTENTS_CM`).
+
     Attributes:
         name: category name.
         split: ``"seen"`` (ContactDB training categories) or ``"novel"`` (held out).
@@ -55,6 +59,7 @@ class CategorySpec:
         ranges: generator parameters (metres, radians or ratios), each drawn uniformly
             from its (low, high) range.
         build: the object's parts, in its designed pose, from drawn parameters.
+        scale: uniform factor from the design (parameters) to the object (metres).
     """
 
     name: str
@@ -63,19 +68,52 @@ class CategorySpec:
     rgba: tuple[float, float, float, float]
     ranges: Mapping[str, tuple[float, float]]
     build: Builder
+    scale: float = 1.0
 
     def sample(self, rng: np.random.Generator) -> Params:
         """Draw the generator parameters."""
         return {key: float(rng.uniform(lo, hi)) for key, (lo, hi) in self.ranges.items()}
 
     def design(self, params: Params) -> list[Part]:
-        """The object's parts for ``params``, settled into their stable rest pose."""
-        return settle(self.build(params))
+        """The object's parts for ``params``, scaled and settled into their stable rest pose."""
+        enlarge = np.diag([self.scale, self.scale, self.scale, 1.0])
+        return settle([part.moved(enlarge) for part in self.build(params)])
+
+    def typical(self) -> Params:
+        """The middle of every parameter range: the category's typical instance."""
+        return {key: (lo + hi) / 2 for key, (lo, hi) in self.ranges.items()}
 
     def generate(self, rng: np.random.Generator) -> list[Part]:
         """Draw parameters and build the settled parts."""
         return self.design(self.sample(rng))
 
+
+PAPER_EXTENTS_CM: dict[str, tuple[float, float, float]] = {
+    "apple": (9.5, 8.9, 8.7),
+    "cell_phone": (20.1, 6.6, 3.5),
+    "cup": (14.2, 12.0, 12.0),
+    "door_knob": (14.2, 10.6, 9.0),
+    "flashlight": (22.4, 5.5, 5.5),
+    "hammer": (28.9, 16.6, 3.4),
+    "knife": (33.4, 4.9, 2.3),
+    "light_bulb": (16.8, 9.5, 9.5),
+    "mouse": (15.4, 8.4, 5.3),
+    "mug": (18.7, 16.9, 13.4),
+    "pan": (42.7, 27.2, 7.2),
+    "scissors": (20.9, 12.0, 2.4),
+    "stapler": (19.8, 6.7, 5.0),
+    "teapot": (39.9, 24.8, 19.1),
+    "toothbrush": (24.8, 3.7, 2.0),
+    "toothpaste": (28.5, 7.7, 5.6),
+}
+"""Extents (cm, longest first) of the paper's objects: the ContactDB scans at the authors'
+scales. A typical built-in instance of each seen category matches them within 15 %."""
+
+SIZE_TOLERANCE = 0.15
+"""Relative tolerance of a typical instance's extents against :data:`PAPER_EXTENTS_CM`."""
+
+MIN_GRIP_THICKNESS = 0.02
+"""Thinnest part the hand closes on (m): the thinnest extent among the paper's objects."""
 
 CATEGORIES: dict[str, CategorySpec] = {}
 """Built-in categories by name: 16 seen (ContactDB training set), then 5 novel."""
@@ -86,6 +124,7 @@ def _category(
     functional: str,
     rgba: tuple[float, float, float],
     *,
+    scale: float,
     name: str | None = None,
     **ranges: tuple[float, float],
 ) -> Callable[[Builder], Builder]:
@@ -93,7 +132,8 @@ def _category(
 
     def register(build: Builder) -> Builder:
         key = name or build.__name__.lstrip("_")
-        CATEGORIES[key] = CategorySpec(key, split, functional, (*rgba, 1.0), ranges, build)
+        rgba4 = (*rgba, 1.0)
+        CATEGORIES[key] = CategorySpec(key, split, functional, rgba4, ranges, build, scale)
         return build
 
     return register
@@ -143,7 +183,7 @@ def _shifted(meshes: list[trimesh.Trimesh], x: float) -> list[trimesh.Trimesh]:
 
 # -------------------------------------------------------------------- seen (16)
 @_category(
-    "seen", "body", (0.74, 0.13, 0.1),
+    "seen", "body", (0.74, 0.13, 0.1), scale=1.18,
     radius=(0.035, 0.042), squash=(0.82, 0.95), taper=(0.0, 0.15), stem_len=(0.012, 0.02),
     stem_tilt=(0.0, 0.4),
 )  # fmt: skip
@@ -159,8 +199,8 @@ def _apple(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "body", (0.16, 0.16, 0.18),
-    length=(0.14, 0.16), width=(0.068, 0.077), thickness=(0.0075, 0.009), corner=(0.006, 0.01),
+    "seen", "body", (0.16, 0.16, 0.18), scale=1.3,
+    length=(0.145, 0.165), width=(0.047, 0.054), thickness=(0.025, 0.029), corner=(0.006, 0.01),
 )  # fmt: skip
 def _cell_phone(p: Params) -> list[Part]:
     outline = rounded_rect(p["length"], p["width"], p["corner"])
@@ -168,7 +208,7 @@ def _cell_phone(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "wall", (0.35, 0.6, 0.85),
+    "seen", "wall", (0.35, 0.6, 0.85), scale=1.45,
     height=(0.09, 0.11), radius=(0.037, 0.043), bottom_ratio=(0.72, 0.85),
     wall=(0.0025, 0.0035), base=(0.004, 0.006),
 )  # fmt: skip
@@ -178,9 +218,9 @@ def _cup(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "knob", (0.78, 0.62, 0.3),
+    "seen", "knob", (0.78, 0.62, 0.3), scale=1.7,
     rose_r=(0.026, 0.032), rose_t=(0.008, 0.012), neck_r=(0.008, 0.011),
-    neck_len=(0.02, 0.03), knob_r=(0.026, 0.031), knob_h=(0.03, 0.04),
+    neck_len=(0.035, 0.045), knob_r=(0.026, 0.031), knob_h=(0.03, 0.04),
 )  # fmt: skip
 def _door_knob(p: Params) -> list[Part]:
     rose_r, rose_t, neck_r = p["rose_r"], p["rose_t"], p["neck_r"]
@@ -197,7 +237,7 @@ def _door_knob(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "barrel", (0.2, 0.22, 0.25),
+    "seen", "barrel", (0.2, 0.22, 0.25), scale=1.38,
     length=(0.14, 0.18), body_r=(0.012, 0.015), head_ratio=(1.3, 1.6), head_len=(0.035, 0.05),
     tail_len=(0.01, 0.015),
 )  # fmt: skip
@@ -221,9 +261,9 @@ def _flashlight(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.55, 0.38, 0.22),
-    handle_len=(0.23, 0.27), handle_w=(0.026, 0.032), handle_t=(0.019, 0.023),
-    head_len=(0.095, 0.115), head_size=(0.022, 0.026),
+    "seen", "handle", (0.55, 0.38, 0.22), scale=1.1,
+    handle_len=(0.23, 0.27), handle_w=(0.026, 0.032), handle_t=(0.025, 0.029),
+    head_len=(0.14, 0.16), head_size=(0.028, 0.032),
 )  # fmt: skip
 def _hammer(p: Params) -> list[Part]:
     s, head_len = p["head_size"], p["head_len"]
@@ -244,8 +284,8 @@ def _hammer(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.25, 0.2, 0.18),
-    handle_len=(0.095, 0.115), blade_len=(0.11, 0.14), blade_w=(0.03, 0.045),
+    "seen", "handle", (0.25, 0.2, 0.18), scale=1.2,
+    handle_len=(0.12, 0.14), blade_len=(0.14, 0.17), blade_w=(0.03, 0.045),
     handle_w=(0.022, 0.026), handle_t=(0.015, 0.019), blade_t=(0.0018, 0.0025),
 )  # fmt: skip
 def _knife(p: Params) -> list[Part]:
@@ -262,7 +302,7 @@ def _knife(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "glass bulb", (0.95, 0.93, 0.8),
+    "seen", "glass bulb", (0.95, 0.93, 0.8), scale=1.6,
     glass_r=(0.028, 0.032), neck_len=(0.025, 0.035), base_r=(0.0125, 0.014),
     base_h=(0.022, 0.026),
 )  # fmt: skip
@@ -289,7 +329,7 @@ def _light_bulb(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "body", (0.85, 0.85, 0.87),
+    "seen", "body", (0.85, 0.85, 0.87), scale=1.3,
     length=(0.1, 0.12), width=(0.058, 0.066), height=(0.034, 0.04), hump=(0.08, 0.15),
 )  # fmt: skip
 def _mouse(p: Params) -> list[Part]:
@@ -311,8 +351,8 @@ def _mouse(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.9, 0.88, 0.82),
-    height=(0.085, 0.1), radius=(0.038, 0.043), wall=(0.0035, 0.0045), base=(0.005, 0.007),
+    "seen", "handle", (0.9, 0.88, 0.82), scale=1.6,
+    height=(0.095, 0.11), radius=(0.038, 0.043), wall=(0.0035, 0.0045), base=(0.005, 0.007),
     taper=(0.0, 0.08), handle_reach=(0.028, 0.034), handle_w=(0.012, 0.016),
     handle_t=(0.007, 0.009),
 )  # fmt: skip
@@ -323,9 +363,9 @@ def _mug(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.18, 0.18, 0.2),
-    radius=(0.082, 0.09), depth=(0.035, 0.045), bottom_ratio=(0.75, 0.85), wall=(0.003, 0.004),
-    base=(0.004, 0.005), handle_len=(0.105, 0.12), handle_tilt=(0.12, 0.22),
+    "seen", "handle", (0.18, 0.18, 0.2), scale=1.58,
+    radius=(0.082, 0.09), depth=(0.027, 0.034), bottom_ratio=(0.75, 0.85), wall=(0.003, 0.004),
+    base=(0.004, 0.005), handle_len=(0.105, 0.12), handle_tilt=(0.08, 0.14),
     handle_w=(0.022, 0.026), handle_t=(0.012, 0.015),
 )  # fmt: skip
 def _pan(p: Params) -> list[Part]:
@@ -336,10 +376,10 @@ def _pan(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "finger loops", (0.85, 0.3, 0.25),
-    blade_len=(0.085, 0.105), blade_w=(0.01, 0.014), loop_rx=(0.016, 0.02),
-    loop_ry=(0.011, 0.014), shank_len=(0.02, 0.03), opening=(0.05, 0.15),
-    thickness=(0.006, 0.008),
+    "seen", "finger loops", (0.85, 0.3, 0.25), scale=1.3,
+    blade_len=(0.085, 0.105), blade_w=(0.01, 0.014), loop_rx=(0.02, 0.024),
+    loop_ry=(0.016, 0.02), shank_len=(0.02, 0.03), opening=(0.15, 0.3),
+    thickness=(0.016, 0.02),
 )  # fmt: skip
 def _scissors(p: Params) -> list[Part]:
     t, rx, ry, length = p["thickness"], p["loop_rx"], p["loop_ry"], p["blade_len"]
@@ -365,7 +405,7 @@ def _scissors(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "top arm", (0.2, 0.2, 0.22),
+    "seen", "top arm", (0.2, 0.2, 0.22), scale=1.35,
     length=(0.13, 0.16), width=(0.035, 0.042), base_t=(0.007, 0.009), height=(0.045, 0.055),
 )  # fmt: skip
 def _stapler(p: Params) -> list[Part]:
@@ -394,9 +434,9 @@ def _stapler(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.86, 0.84, 0.78),
-    radius=(0.06, 0.068), height=(0.095, 0.115), wall=(0.0035, 0.0045), base=(0.005, 0.006),
-    spout_len=(0.055, 0.07), handle_reach=(0.035, 0.045), handle_w=(0.014, 0.018),
+    "seen", "handle", (0.86, 0.84, 0.78), scale=1.75,
+    radius=(0.065, 0.073), height=(0.072, 0.085), wall=(0.0035, 0.0045), base=(0.005, 0.006),
+    spout_len=(0.07, 0.085), handle_reach=(0.035, 0.045), handle_w=(0.014, 0.018),
     handle_t=(0.01, 0.012),
 )  # fmt: skip
 def _teapot(p: Params) -> list[Part]:
@@ -432,9 +472,9 @@ def _teapot(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.2, 0.55, 0.85),
-    length=(0.175, 0.19), handle_w=(0.011, 0.014), handle_t=(0.008, 0.01),
-    head_len=(0.024, 0.028), head_w=(0.01, 0.012), bristle_h=(0.009, 0.012),
+    "seen", "handle", (0.2, 0.55, 0.85), scale=1.35,
+    length=(0.175, 0.19), handle_w=(0.025, 0.029), handle_t=(0.011, 0.013),
+    head_len=(0.024, 0.028), head_w=(0.01, 0.012), bristle_h=(0.005, 0.007),
     neck_ratio=(0.5, 0.6),
 )  # fmt: skip
 def _toothbrush(p: Params) -> list[Part]:
@@ -456,7 +496,7 @@ def _toothbrush(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "tube", (0.92, 0.92, 0.95),
+    "seen", "tube", (0.92, 0.92, 0.95), scale=1.53,
     length=(0.15, 0.19), diameter=(0.032, 0.04), crimp_w=(0.045, 0.055), cap_r=(0.01, 0.013),
     cap_len=(0.012, 0.018),
 )  # fmt: skip
@@ -476,7 +516,7 @@ def _toothpaste(p: Params) -> list[Part]:
 
 # ------------------------------------------------------------------- novel (5)
 @_category(
-    "novel", "handle", (0.6, 0.42, 0.25),
+    "novel", "handle", (0.6, 0.42, 0.25), scale=1.1,
     handle_len=(0.24, 0.26), handle_w=(0.03, 0.034), handle_t=(0.021, 0.025),
     head_h=(0.09, 0.11), edge_len=(0.07, 0.09), head_t=(0.022, 0.027), curve=(0.004, 0.01),
 )  # fmt: skip
@@ -496,8 +536,8 @@ def _axe(p: Params) -> list[Part]:
 
 
 @_category(
-    "novel", "grip near the tip", (0.95, 0.75, 0.15),
-    length=(0.17, 0.19), across_flats=(0.0068, 0.0075), tip_len=(0.016, 0.02),
+    "novel", "grip near the tip", (0.95, 0.75, 0.15), scale=1.3,
+    length=(0.17, 0.19), across_flats=(0.016, 0.018), tip_len=(0.016, 0.02),
     ferrule_len=(0.008, 0.011), eraser_len=(0.006, 0.009), grip_frac=(0.28, 0.35),
 )  # fmt: skip
 def _pencil(p: Params) -> list[Part]:
@@ -524,9 +564,9 @@ def _pencil(p: Params) -> list[Part]:
 
 
 @_category(
-    "novel", "handles", (0.8, 0.15, 0.12),
-    handle_len=(0.1, 0.12), jaw_len=(0.045, 0.055), spread=(0.3, 0.42), grip_w=(0.014, 0.017),
-    grip_t=(0.011, 0.013), jaw_w=(0.016, 0.02), thickness=(0.009, 0.011),
+    "novel", "handles", (0.8, 0.15, 0.12), scale=1.3,
+    handle_len=(0.1, 0.12), jaw_len=(0.045, 0.055), spread=(0.3, 0.42), grip_w=(0.018, 0.021),
+    grip_t=(0.016, 0.019), jaw_w=(0.016, 0.02), thickness=(0.015, 0.017),
 )  # fmt: skip
 def _pliers(p: Params) -> list[Part]:
     jaw_len, jaw_w, t = p["jaw_len"], p["jaw_w"], p["thickness"]
@@ -543,16 +583,16 @@ def _pliers(p: Params) -> list[Part]:
 
 # A saucepan is a deep, straight-walled pan with a longer handle.
 _category(
-    "novel", "handle", (0.7, 0.7, 0.72), name="saucepan",
+    "novel", "handle", (0.7, 0.7, 0.72), name="saucepan", scale=1.5,
     radius=(0.07, 0.078), depth=(0.075, 0.09), bottom_ratio=(1.0, 1.0), wall=(0.003, 0.004),
     base=(0.005, 0.006), handle_len=(0.12, 0.14), handle_tilt=(0.05, 0.15),
-    handle_w=(0.02, 0.024), handle_t=(0.012, 0.015),
+    handle_w=(0.02, 0.024), handle_t=(0.014, 0.016),
 )(_pan)  # fmt: skip
 
 
 @_category(
-    "novel", "shank", (0.62, 0.64, 0.68),
-    length=(0.15, 0.19), shank_w=(0.013, 0.017), shank_t=(0.005, 0.007), size=(0.01, 0.014),
+    "novel", "shank", (0.62, 0.64, 0.68), scale=1.3,
+    length=(0.15, 0.19), shank_w=(0.02, 0.024), shank_t=(0.016, 0.018), size=(0.01, 0.014),
 )  # fmt: skip
 def _wrench(p: Params) -> list[Part]:
     length, w, size = p["length"], p["shank_w"], p["size"]
