@@ -2,7 +2,7 @@
 
 ``graff expert run --objects mug hammer --episodes 20`` evaluates
 :class:`~graff.baselines.expert.ScriptedExpert` with graff's evaluation protocol
-(:func:`graff.evaluation.protocol.evaluate`): yaws spread evenly over [0°, 180°], success,
+(:func:`graff.evaluation.protocol.evaluate`): yaws spread evenly over each object's yaw range, success,
 stability and functionality per object. It is ``graff evaluate expert`` with the expert's
 extras (a mass override, no-stability, videos); ``--json`` prints the same shape.
 """
@@ -23,7 +23,7 @@ if TYPE_CHECKING:
 
 _DESCRIPTION = (
     "Run the scripted expert (privileged state: object pose and ground-truth affordance "
-    "points) on each object for K episodes with yaws spread evenly over [0, 180] degrees, "
+    "points) on each object for K episodes with yaws spread evenly over each object's yaw range, "
     "and report per-object success (object held off the table for the last 50 of 200 "
     "steps), stability (the grasp holds through a push of --force N along each of six axes, "
     "each from the end-of-episode state) and functionality (the share of successful grasps "

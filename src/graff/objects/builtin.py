@@ -12,14 +12,14 @@ reaches them.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
 from trimesh.transformations import rotation_matrix
 
 from graff.objects.asset import ObjectAsset, Split
-from graff.objects.contact import make_contact_fn
+from graff.objects.contact import GraspStyle, make_contact_fn
 from graff.objects.parts import Part, assemble, box, cylinder, hull, place, turn_to_front
 from graff.objects.shapes import (
     along_x,
@@ -60,6 +60,8 @@ class CategorySpec:
             from its (low, high) range.
         build: the object's parts, in its designed pose, from drawn parameters.
         scale: uniform factor from the design (parameters) to the object (metres).
+        grasp: how simulated participants hold it (blob size and spill-over), chosen so
+            the representative map covers as much of the surface as ContactDB's does.
     """
 
     name: str
@@ -69,6 +71,7 @@ class CategorySpec:
     ranges: Mapping[str, tuple[float, float]]
     build: Builder
     scale: float = 1.0
+    grasp: GraspStyle = field(default_factory=GraspStyle)
 
     def sample(self, rng: np.random.Generator) -> Params:
         """Draw the generator parameters."""
@@ -125,6 +128,7 @@ def _category(
     rgba: tuple[float, float, float],
     *,
     scale: float,
+    grasp: GraspStyle,
     name: str | None = None,
     **ranges: tuple[float, float],
 ) -> Callable[[Builder], Builder]:
@@ -133,7 +137,7 @@ def _category(
     def register(build: Builder) -> Builder:
         key = name or build.__name__.lstrip("_")
         rgba4 = (*rgba, 1.0)
-        CATEGORIES[key] = CategorySpec(key, split, functional, rgba4, ranges, build, scale)
+        CATEGORIES[key] = CategorySpec(key, split, functional, rgba4, ranges, build, scale, grasp)
         return build
 
     return register
@@ -183,7 +187,7 @@ def _shifted(meshes: list[trimesh.Trimesh], x: float) -> list[trimesh.Trimesh]:
 
 # -------------------------------------------------------------------- seen (16)
 @_category(
-    "seen", "body", (0.74, 0.13, 0.1), scale=1.18,
+    "seen", "body", (0.74, 0.13, 0.1), scale=1.18, grasp=GraspStyle.hand(2.1),
     radius=(0.035, 0.042), squash=(0.82, 0.95), taper=(0.0, 0.15), stem_len=(0.012, 0.02),
     stem_tilt=(0.0, 0.4),
 )  # fmt: skip
@@ -199,7 +203,7 @@ def _apple(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "body", (0.16, 0.16, 0.18), scale=1.3,
+    "seen", "body", (0.16, 0.16, 0.18), scale=1.3, grasp=GraspStyle.hand(2.0),
     length=(0.145, 0.165), width=(0.047, 0.054), thickness=(0.025, 0.029), corner=(0.006, 0.01),
 )  # fmt: skip
 def _cell_phone(p: Params) -> list[Part]:
@@ -208,7 +212,7 @@ def _cell_phone(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "wall", (0.35, 0.6, 0.85), scale=1.45,
+    "seen", "wall", (0.35, 0.6, 0.85), scale=1.45, grasp=GraspStyle.hand(1.5),
     height=(0.09, 0.11), radius=(0.037, 0.043), bottom_ratio=(0.72, 0.85),
     wall=(0.0025, 0.0035), base=(0.004, 0.006),
 )  # fmt: skip
@@ -218,7 +222,7 @@ def _cup(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "knob", (0.78, 0.62, 0.3), scale=1.7,
+    "seen", "knob", (0.78, 0.62, 0.3), scale=1.7, grasp=GraspStyle.hand(4.5, bleed=1.0),
     rose_r=(0.026, 0.032), rose_t=(0.008, 0.012), neck_r=(0.008, 0.011),
     neck_len=(0.035, 0.045), knob_r=(0.026, 0.031), knob_h=(0.03, 0.04),
 )  # fmt: skip
@@ -237,7 +241,7 @@ def _door_knob(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "barrel", (0.2, 0.22, 0.25), scale=1.38,
+    "seen", "barrel", (0.2, 0.22, 0.25), scale=1.38, grasp=GraspStyle.hand(2.0),
     length=(0.14, 0.18), body_r=(0.012, 0.015), head_ratio=(1.3, 1.6), head_len=(0.035, 0.05),
     tail_len=(0.01, 0.015),
 )  # fmt: skip
@@ -261,7 +265,7 @@ def _flashlight(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.55, 0.38, 0.22), scale=1.1,
+    "seen", "handle", (0.55, 0.38, 0.22), scale=1.1, grasp=GraspStyle.hand(1.7),
     handle_len=(0.23, 0.27), handle_w=(0.026, 0.032), handle_t=(0.025, 0.029),
     head_len=(0.14, 0.16), head_size=(0.028, 0.032),
 )  # fmt: skip
@@ -284,7 +288,7 @@ def _hammer(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.25, 0.2, 0.18), scale=1.2,
+    "seen", "handle", (0.25, 0.2, 0.18), scale=1.2, grasp=GraspStyle.hand(3.5, bleed=1.0),
     handle_len=(0.12, 0.14), blade_len=(0.14, 0.17), blade_w=(0.03, 0.045),
     handle_w=(0.022, 0.026), handle_t=(0.015, 0.019), blade_t=(0.0018, 0.0025),
 )  # fmt: skip
@@ -302,7 +306,7 @@ def _knife(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "glass bulb", (0.95, 0.93, 0.8), scale=1.6,
+    "seen", "glass bulb", (0.95, 0.93, 0.8), scale=1.6, grasp=GraspStyle.hand(1.4),
     glass_r=(0.028, 0.032), neck_len=(0.025, 0.035), base_r=(0.0125, 0.014),
     base_h=(0.022, 0.026),
 )  # fmt: skip
@@ -329,7 +333,7 @@ def _light_bulb(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "body", (0.85, 0.85, 0.87), scale=1.3,
+    "seen", "body", (0.85, 0.85, 0.87), scale=1.3, grasp=GraspStyle.hand(1.4),
     length=(0.1, 0.12), width=(0.058, 0.066), height=(0.034, 0.04), hump=(0.08, 0.15),
 )  # fmt: skip
 def _mouse(p: Params) -> list[Part]:
@@ -351,10 +355,10 @@ def _mouse(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.9, 0.88, 0.82), scale=1.6,
+    "seen", "handle", (0.9, 0.88, 0.82), scale=1.6, grasp=GraspStyle.hand(2.0),
     height=(0.095, 0.11), radius=(0.038, 0.043), wall=(0.0035, 0.0045), base=(0.005, 0.007),
-    taper=(0.0, 0.08), handle_reach=(0.028, 0.034), handle_w=(0.012, 0.016),
-    handle_t=(0.007, 0.009),
+    taper=(0.0, 0.08), handle_reach=(0.032, 0.037), handle_w=(0.012, 0.016),
+    handle_t=(0.009, 0.011),
 )  # fmt: skip
 def _mug(p: Params) -> list[Part]:
     r, h = p["radius"], p["height"]
@@ -363,7 +367,7 @@ def _mug(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.18, 0.18, 0.2), scale=1.58,
+    "seen", "handle", (0.18, 0.18, 0.2), scale=1.58, grasp=GraspStyle.hand(1.8),
     radius=(0.082, 0.09), depth=(0.027, 0.034), bottom_ratio=(0.75, 0.85), wall=(0.003, 0.004),
     base=(0.004, 0.005), handle_len=(0.105, 0.12), handle_tilt=(0.08, 0.14),
     handle_w=(0.022, 0.026), handle_t=(0.012, 0.015),
@@ -376,7 +380,7 @@ def _pan(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "finger loops", (0.85, 0.3, 0.25), scale=1.3,
+    "seen", "finger loops", (0.85, 0.3, 0.25), scale=1.3, grasp=GraspStyle.hand(1.5),
     blade_len=(0.085, 0.105), blade_w=(0.01, 0.014), loop_rx=(0.02, 0.024),
     loop_ry=(0.016, 0.02), shank_len=(0.02, 0.03), opening=(0.15, 0.3),
     thickness=(0.016, 0.02),
@@ -405,7 +409,7 @@ def _scissors(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "top arm", (0.2, 0.2, 0.22), scale=1.35,
+    "seen", "top arm", (0.2, 0.2, 0.22), scale=1.35, grasp=GraspStyle.hand(2.15, bleed=1.0),
     length=(0.13, 0.16), width=(0.035, 0.042), base_t=(0.007, 0.009), height=(0.045, 0.055),
 )  # fmt: skip
 def _stapler(p: Params) -> list[Part]:
@@ -434,7 +438,7 @@ def _stapler(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.86, 0.84, 0.78), scale=1.75,
+    "seen", "handle", (0.86, 0.84, 0.78), scale=1.75, grasp=GraspStyle.hand(2.0),
     radius=(0.065, 0.073), height=(0.072, 0.085), wall=(0.0035, 0.0045), base=(0.005, 0.006),
     spout_len=(0.07, 0.085), handle_reach=(0.035, 0.045), handle_w=(0.014, 0.018),
     handle_t=(0.01, 0.012),
@@ -472,7 +476,7 @@ def _teapot(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "handle", (0.2, 0.55, 0.85), scale=1.35,
+    "seen", "handle", (0.2, 0.55, 0.85), scale=1.35, grasp=GraspStyle.hand(3.0),
     length=(0.175, 0.19), handle_w=(0.025, 0.029), handle_t=(0.011, 0.013),
     head_len=(0.024, 0.028), head_w=(0.01, 0.012), bristle_h=(0.005, 0.007),
     neck_ratio=(0.5, 0.6),
@@ -496,7 +500,7 @@ def _toothbrush(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "tube", (0.92, 0.92, 0.95), scale=1.53,
+    "seen", "tube", (0.92, 0.92, 0.95), scale=1.53, grasp=GraspStyle.hand(2.0),
     length=(0.15, 0.19), diameter=(0.032, 0.04), crimp_w=(0.045, 0.055), cap_r=(0.01, 0.013),
     cap_len=(0.012, 0.018),
 )  # fmt: skip
@@ -516,7 +520,7 @@ def _toothpaste(p: Params) -> list[Part]:
 
 # ------------------------------------------------------------------- novel (5)
 @_category(
-    "novel", "handle", (0.6, 0.42, 0.25), scale=1.1,
+    "novel", "handle", (0.6, 0.42, 0.25), scale=1.1, grasp=GraspStyle.hand(1.5),
     handle_len=(0.24, 0.26), handle_w=(0.03, 0.034), handle_t=(0.021, 0.025),
     head_h=(0.09, 0.11), edge_len=(0.07, 0.09), head_t=(0.022, 0.027), curve=(0.004, 0.01),
 )  # fmt: skip
@@ -536,7 +540,7 @@ def _axe(p: Params) -> list[Part]:
 
 
 @_category(
-    "novel", "grip near the tip", (0.95, 0.75, 0.15), scale=1.3,
+    "novel", "grip near the tip", (0.95, 0.75, 0.15), scale=1.3, grasp=GraspStyle.hand(1.5),
     length=(0.17, 0.19), across_flats=(0.016, 0.018), tip_len=(0.016, 0.02),
     ferrule_len=(0.008, 0.011), eraser_len=(0.006, 0.009), grip_frac=(0.28, 0.35),
 )  # fmt: skip
@@ -564,7 +568,7 @@ def _pencil(p: Params) -> list[Part]:
 
 
 @_category(
-    "novel", "handles", (0.8, 0.15, 0.12), scale=1.3,
+    "novel", "handles", (0.8, 0.15, 0.12), scale=1.3, grasp=GraspStyle.hand(1.5),
     handle_len=(0.1, 0.12), jaw_len=(0.045, 0.055), spread=(0.3, 0.42), grip_w=(0.018, 0.021),
     grip_t=(0.016, 0.019), jaw_w=(0.016, 0.02), thickness=(0.015, 0.017),
 )  # fmt: skip
@@ -583,7 +587,7 @@ def _pliers(p: Params) -> list[Part]:
 
 # A saucepan is a deep, straight-walled pan with a longer handle.
 _category(
-    "novel", "handle", (0.7, 0.7, 0.72), name="saucepan", scale=1.5,
+    "novel", "handle", (0.7, 0.7, 0.72), name="saucepan", scale=1.5, grasp=GraspStyle.hand(2.0),
     radius=(0.07, 0.078), depth=(0.075, 0.09), bottom_ratio=(1.0, 1.0), wall=(0.003, 0.004),
     base=(0.005, 0.006), handle_len=(0.12, 0.14), handle_tilt=(0.05, 0.15),
     handle_w=(0.02, 0.024), handle_t=(0.014, 0.016),
@@ -591,7 +595,7 @@ _category(
 
 
 @_category(
-    "novel", "shank", (0.62, 0.64, 0.68), scale=1.3,
+    "novel", "shank", (0.62, 0.64, 0.68), scale=1.3, grasp=GraspStyle.hand(1.5),
     length=(0.15, 0.19), shank_w=(0.02, 0.024), shank_t=(0.016, 0.018), size=(0.01, 0.014),
 )  # fmt: skip
 def _wrench(p: Params) -> list[Part]:
@@ -660,7 +664,7 @@ def make_builtin(category: str, seed: int = 0, n_participants: int = 50) -> Obje
         category=category,
         split=spec.split,
         parts=parts,
-        contact=make_contact_fn(rng, n_participants),
+        contact=make_contact_fn(rng, n_participants, spec.grasp),
         metadata=metadata,
     )
     return turn_to_front(asset)

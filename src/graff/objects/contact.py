@@ -11,6 +11,7 @@ part. :func:`representative_contact` then selects one participant's map as the p
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import kmedoids
 import numpy as np
@@ -20,6 +21,26 @@ from scipy.spatial.distance import cdist
 from graff.objects.asset import AFFORDANCE_THRESHOLD
 
 ContactFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class GraspStyle:
+    """How simulated participants hold a category to use it (see :func:`simulate_participants`).
+
+    Attributes:
+        radius: (low, high) radius (m) of one contact blob: fingertip pads at the low end,
+            a whole-hand wrap (an apple, a bulb) at several times that.
+        bleed: factor on contact off the functional part; 1 lets a wrap spill onto the
+            parts next to it as people's hands do (a door knob's neck, a knife's bolster).
+    """
+
+    radius: tuple[float, float] = (0.01, 0.03)
+    bleed: float = 0.4
+
+    @classmethod
+    def hand(cls, size: float, bleed: float = 0.4) -> GraspStyle:
+        """Blobs ``size`` times the fingertip default (1-3 cm), spilling by ``bleed``."""
+        return cls(radius=(0.01 * size, 0.03 * size), bleed=bleed)
 
 
 def simulate_participants(
@@ -158,12 +179,18 @@ def representative_contact(
     return maps[who[largest_cluster_medoid(chamfer, n_clusters, seed, precomputed=True)]].copy()
 
 
-def make_contact_fn(rng: np.random.Generator, n_participants: int = 50) -> ContactFn:
+def make_contact_fn(
+    rng: np.random.Generator, n_participants: int = 50, style: GraspStyle | None = None
+) -> ContactFn:
     """A ``(vertices, functional_mask) -> contact`` callable for :func:`parts.assemble`:
-    simulates ``n_participants`` with ``rng`` and returns their representative map."""
+    simulates ``n_participants`` grasping in ``style`` with ``rng`` and returns their
+    representative map."""
+    style = style or GraspStyle()
 
     def contact(vertices: np.ndarray, functional_mask: np.ndarray) -> np.ndarray:
-        maps = simulate_participants(vertices, functional_mask, rng, n_participants)
+        maps = simulate_participants(
+            vertices, functional_mask, rng, n_participants, radius=style.radius, bleed=style.bleed
+        )
         return representative_contact(vertices, maps, seed=int(rng.integers(2**31)))
 
     return contact
