@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 from trimesh.transformations import euler_matrix, rotation_matrix
 
 from graff.objects.asset import AssetError, is_convex_piece
+from graff.objects.builtin import COVERAGE_TOLERANCE, make_builtin
 from graff.objects.contactdb import (
     CONTACT_FULL_RADIUS,
     CONTACT_ZERO_RADIUS,
@@ -211,3 +212,11 @@ def test_scan_without_colour(tmp_path: Path) -> None:
     trimesh.creation.box([0.04, 0.04, 0.04]).export(folder / "contact_map.ply")
     with pytest.raises(AssetError, match="has no per-vertex colour"):
         load_contactdb("block", tmp_path)
+
+
+@needs_data
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_builtin_counterpart_matches_its_size_and_contact_coverage(assets, name: str) -> None:
+    real, builtin = assets[name], make_builtin(name, 0)
+    assert builtin.coverage == pytest.approx(real.coverage, abs=COVERAGE_TOLERANCE)
+    np.testing.assert_allclose(builtin.rest_extents, real.rest_extents, rtol=0.2)

@@ -2,9 +2,9 @@
 
 ``graff expert run --objects mug hammer --episodes 20`` evaluates
 :class:`~graff.baselines.expert.ScriptedExpert` with graff's evaluation protocol
-(:func:`graff.evaluation.protocol.evaluate`): yaws spread evenly over each object's yaw range, success,
-stability and functionality per object. It is ``graff evaluate expert`` with the expert's
-extras (a mass override, no-stability, videos); ``--json`` prints the same shape.
+(:func:`graff.evaluation.protocol.evaluate`): yaws spread evenly over each object's yaw
+range, success, stability and functionality per object. It is ``graff evaluate expert``
+with the expert's extras (a mass override, no-stability, videos); ``--json`` prints the same shape.
 """
 
 from __future__ import annotations

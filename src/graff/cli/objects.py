@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from graff.io import write_json
+from graff.objects.compare import compare_with_paper
 from graff.objects.mesh_import import DEFAULT_SIZE, import_mesh
 from graff.objects.registry import list_objects, resolve_object
 
@@ -40,6 +42,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     listing.add_argument("--json", action="store_true", help="print a JSON list of summaries")
     add_contactdb_option(listing)
     listing.set_defaults(func=_list)
+
+    compare = actions.add_parser(
+        "compare",
+        help="built-in categories beside the paper's objects: sizes and contact coverage",
+        description=(
+            "For each built-in category (seed 0 and the typical instance): extents at rest "
+            "(cm, longest first) against the paper's, and contact coverage (share of the "
+            "surface with contact > 0.5) against its ContactDB counterpart where the "
+            "ContactDB folder has one."
+        ),
+    )
+    compare.add_argument("--out", type=Path, metavar="FILE.json", help="also write JSON here")
+    add_contactdb_option(compare)
+    compare.set_defaults(func=_compare)
 
     show = actions.add_parser(
         "show",
@@ -104,6 +120,21 @@ def _list(args: argparse.Namespace) -> int:
     for line in (headers, *table):
         cells = (cell.ljust(width) for cell, width in zip(line, widths, strict=True))
         print("  ".join(cells).rstrip())
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    rows = compare_with_paper(args.contactdb_root)
+    print(f"{'category':12s} {'paper cm':>18s} {'typical cm':>18s} {'cov':>5s} {'contactdb':>9s}")
+    for name, row in rows.items():
+        real = row.get("contactdb_coverage")
+        paper = " x ".join(f"{e:.1f}" for e in row["paper_extents_cm"] or ()) or "-"
+        typical = " x ".join(f"{e:.1f}" for e in row["typical_extents_cm"])
+        shown = "-" if real is None else f"{real:.2f}"
+        print(f"{name:12s} {paper:>18s} {typical:>18s} {row['coverage']:5.2f} {shown:>9s}")
+    if args.out:
+        command = "graff objects compare --out " + str(args.out)
+        write_json(args.out, {"command": command, "per_category": rows})
     return 0
 
 

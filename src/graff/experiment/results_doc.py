@@ -47,6 +47,21 @@ def _per_object_table(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _per_category_table(result: dict[str, Any]) -> list[str]:
+    """``graff objects compare``: sizes and contact coverage against the paper's objects."""
+    lines = [
+        "| category | paper extents cm | built-in (typical) cm | coverage | ContactDB coverage |",
+        "|---|---|---|---|---|",
+    ]
+    for name, row in result["per_category"].items():
+        paper = " x ".join(f"{e:.1f}" for e in row.get("paper_extents_cm") or ()) or "-"
+        typical = " x ".join(f"{e:.1f}" for e in row["typical_extents_cm"])
+        real = row.get("contactdb_coverage")
+        shown = "-" if real is None else f"{real:.2f}"
+        lines.append(f"| {name} | {paper} | {typical} | {row['coverage']:.2f} | {shown} |")
+    return lines
+
+
 def _scalars(result: dict[str, Any]) -> list[str]:
     lines = ["| quantity | value |", "|---|---|"]
     for key, value in result.items():
@@ -66,10 +81,12 @@ def render_result(name: str, result: dict[str, Any]) -> list[str]:
         lines += [str(result["note"]), ""]
     if "per_object" in result:
         lines += _per_object_table(result)
+    if "per_category" in result:
+        lines += _per_category_table(result)
     for key in ("env", "training"):  # graff bench
         if isinstance(result.get(key), dict):
             lines += [f"**{key}**", "", *_scalars(result[key]), ""]
-    if "per_object" not in result and not any(k in result for k in ("env", "training")):
+    if not any(k in result for k in ("per_object", "per_category", "env", "training")):
         lines += _scalars(result)
     return [*lines, ""]
 

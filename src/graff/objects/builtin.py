@@ -115,6 +115,10 @@ scales. A typical built-in instance of each seen category matches them within 15
 SIZE_TOLERANCE = 0.15
 """Relative tolerance of a typical instance's extents against :data:`PAPER_EXTENTS_CM`."""
 
+COVERAGE_TOLERANCE = 0.1
+"""Largest difference in contact coverage (share of the surface with contact > 0.5) between
+a category's seed-0 object and its ContactDB counterpart."""
+
 MIN_GRIP_THICKNESS = 0.02
 """Thinnest part the hand closes on (m): the thinnest extent among the paper's objects."""
 
@@ -187,7 +191,7 @@ def _shifted(meshes: list[trimesh.Trimesh], x: float) -> list[trimesh.Trimesh]:
 
 # -------------------------------------------------------------------- seen (16)
 @_category(
-    "seen", "body", (0.74, 0.13, 0.1), scale=1.18, grasp=GraspStyle.hand(2.1),
+    "seen", "body", (0.74, 0.13, 0.1), scale=1.18, grasp=GraspStyle.hand(2.15),
     radius=(0.035, 0.042), squash=(0.82, 0.95), taper=(0.0, 0.15), stem_len=(0.012, 0.02),
     stem_tilt=(0.0, 0.4),
 )  # fmt: skip
@@ -222,7 +226,7 @@ def _cup(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "knob", (0.78, 0.62, 0.3), scale=1.7, grasp=GraspStyle.hand(4.5, bleed=1.0),
+    "seen", "knob", (0.78, 0.62, 0.3), scale=1.7, grasp=GraspStyle.hand(3.5, bleed=1.0),
     rose_r=(0.026, 0.032), rose_t=(0.008, 0.012), neck_r=(0.008, 0.011),
     neck_len=(0.035, 0.045), knob_r=(0.026, 0.031), knob_h=(0.03, 0.04),
 )  # fmt: skip
@@ -333,7 +337,7 @@ def _light_bulb(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "body", (0.85, 0.85, 0.87), scale=1.3, grasp=GraspStyle.hand(1.4),
+    "seen", "body", (0.85, 0.85, 0.87), scale=1.3, grasp=GraspStyle.hand(1.5),
     length=(0.1, 0.12), width=(0.058, 0.066), height=(0.034, 0.04), hump=(0.08, 0.15),
 )  # fmt: skip
 def _mouse(p: Params) -> list[Part]:
@@ -409,7 +413,7 @@ def _scissors(p: Params) -> list[Part]:
 
 
 @_category(
-    "seen", "top arm", (0.2, 0.2, 0.22), scale=1.35, grasp=GraspStyle.hand(2.15, bleed=1.0),
+    "seen", "top arm", (0.2, 0.2, 0.22), scale=1.35, grasp=GraspStyle.hand(2.2, bleed=1.0),
     length=(0.13, 0.16), width=(0.035, 0.042), base_t=(0.007, 0.009), height=(0.045, 0.055),
 )  # fmt: skip
 def _stapler(p: Params) -> list[Part]:
