@@ -1,15 +1,15 @@
 """The whole Stage I experiment, one resumable command (``graff affordance reproduce``).
 
-1. render the training set: every built-in *seen* category, ``instances`` instances each,
-   split 80:10:10 by instance (``split="instance"``: test instances are shapes never trained
-   on; their contact blobs are drawn at random on the functional part, so they cannot be
-   predicted exactly) or by sample (``split="sample"``, the paper's protocol with one
-   instance per category: test images are new views of the training objects);
-2. render evaluation sets: the built-in *novel* categories and, when found, the ContactDB
-   objects (real scans with real human contact maps), all in test;
+1. render the training set: every built-in *seen* category (``train_on="builtin"``),
+   ``instances`` instances each, split 80:10:10 by instance (``split="instance"``: test
+   instances are shapes never trained on) or by sample (``split="sample"``, the paper's
+   protocol with one instance per category: test images are new views of the training
+   objects); or the ContactDB scans (``train_on="contactdb"``), split by sample;
+2. render evaluation sets: the built-in *novel* categories, unseen instances of the seen
+   ones and, for a built-in model when found, the ContactDB objects, all in test;
 3. train the preset on the training set;
-4. score the best checkpoint on the seen test split, the novel set and ContactDB; write the
-   results JSON (IoU, training time, sizes) and a figure of predictions vs. truth.
+4. score the best checkpoint on its own test and train splits and each evaluation set;
+   write the results JSON (IoU, training time, sizes) and a figure of predictions vs. truth.
 
 Every step resumes: rendering skips finished samples, training continues from ``last.pt``.
 """
@@ -28,6 +28,10 @@ from graff.objects.contactdb import contactdb_names
 
 SEEN_SPLITS = ("instance", "sample")
 """Split rules of the seen set (the evaluation sets are all test)."""
+TRAIN_SETS = ("builtin", "contactdb")
+"""What the model trains on: the built-in seen categories or the ContactDB scans."""
+HELD_OUT_INSTANCES = 3
+"""Unseen instances (seeds 1, 2, 3) of each built-in seen category in the instances set."""
 
 
 @dataclass(frozen=True)
@@ -36,19 +40,23 @@ class Experiment:
 
     Attributes:
         preset: training preset (``cpu`` or ``paper``).
+        train_on: ``"builtin"`` (the seen categories) or ``"contactdb"`` (the real scans,
+            split 80:10:10 by view as the paper splits its 16 objects).
         epochs: training epochs (None: the preset's).
-        per_object: training-set samples per seen category (spread over its instances).
+        per_object: training-set samples per object (spread over its instances).
         instances: instances (seeds) of each seen category.
-        split: split rule of the seen set, ``"instance"`` or ``"sample"``.
-        eval_per_object: samples per object of the novel and ContactDB sets.
+        split: split rule of the built-in seen set, ``"instance"`` or ``"sample"``.
+        eval_per_object: samples per object of the evaluation sets.
         eval_instances: instances of each novel category.
         workers: render processes.
         seed: seed of the rendered views.
         contactdb_root: ContactDB folder (default: found as :mod:`graff.objects.contactdb`
-            finds it); without one the ContactDB set is skipped.
+            finds it); without one the ContactDB set is skipped (and ``train_on="contactdb"``
+            is an error).
     """
 
     preset: str = "cpu"
+    train_on: str = "builtin"
     epochs: int | None = None
     per_object: int = 80
     instances: int = 1
@@ -62,33 +70,66 @@ class Experiment:
     def __post_init__(self) -> None:
         if self.split not in SEEN_SPLITS:
             raise ValueError(f"unknown split {self.split!r}; allowed: {', '.join(SEEN_SPLITS)}")
+        if self.train_on not in TRAIN_SETS:
+            raise ValueError(
+                f"unknown training set {self.train_on!r}; allowed: {', '.join(TRAIN_SETS)}"
+            )
 
 
 def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | Path) -> dict:
-    """Run (or resume) the experiment in ``out_dir``; write and return the results."""
+    """Run (or resume) the experiment in ``out_dir``; write and return the results.
+
+    The results hold the IoU of the best checkpoint on its own ``test`` and ``train``
+    splits and on each evaluation set: ``novel`` (built-in novel categories), ``instances``
+    (unseen seeds of the built-in seen categories) and, for a built-in model with ContactDB
+    found, ``contactdb``.
+    """
     out = Path(out_dir)
     config = preset(experiment.preset, epochs=experiment.epochs)
     size = config.model.image_size
     render = {"seed": experiment.seed, "image_size": size, "workers": experiment.workers}
-    sets = {
-        "seen": render_dataset(
-            expand_objects(["seen"]), out / "data" / "seen", split=experiment.split,
-            n_per_object=experiment.per_object, instances=experiment.instances, **render,
-        ),
-        "novel": render_dataset(
-            expand_objects(["novel"]), out / "data" / "novel", split="test",
-            n_per_object=experiment.eval_per_object, instances=experiment.eval_instances,
+    have_contactdb = bool(contactdb_names(experiment.contactdb_root))
+    evaluation = {"split": "test", "n_per_object": experiment.eval_per_object, **render}
+    if experiment.train_on == "contactdb":
+        if not have_contactdb:
+            raise FileNotFoundError(
+                "train_on='contactdb' needs the ContactDB folder (set GRAFF_CONTACTDB or "
+                "--contactdb-root)"
+            )
+        train_dir = out / "data" / "contactdb"
+        own = render_dataset(
+            expand_objects(["contactdb"], experiment.contactdb_root), train_dir, split="sample",
+            n_per_object=experiment.per_object, contactdb_root=experiment.contactdb_root,
             **render,
-        ),
-    }  # fmt: skip
-    if contactdb_names(experiment.contactdb_root):
+        )  # fmt: skip
+    else:
+        train_dir = out / "data" / "seen"
+        own = render_dataset(
+            expand_objects(["seen"]), train_dir, split=experiment.split,
+            n_per_object=experiment.per_object, instances=experiment.instances, **render,
+        )  # fmt: skip
+    sets = {"own": own}
+    sets["novel"] = render_dataset(
+        expand_objects(["novel"]), out / "data" / "novel", instances=experiment.eval_instances,
+        **evaluation,
+    )  # fmt: skip
+    held_out = [
+        f"{name}-{seed}"
+        for name in expand_objects(["seen"])
+        for seed in range(1, HELD_OUT_INSTANCES + 1)
+    ]
+    sets["instances"] = render_dataset(
+        held_out, out / "data" / "instances", **{
+            **evaluation, "n_per_object": max(1, experiment.eval_per_object // HELD_OUT_INSTANCES)
+        },
+    )  # fmt: skip
+    if have_contactdb and experiment.train_on == "builtin":
         sets["contactdb"] = render_dataset(
             expand_objects(["contactdb"], experiment.contactdb_root), out / "data" / "contactdb",
-            split="test", n_per_object=experiment.eval_per_object,
-            contactdb_root=experiment.contactdb_root, **render,
+            contactdb_root=experiment.contactdb_root, **evaluation,
         )  # fmt: skip
 
-    summary = train(out / "data" / "seen", out / "run", config, resume=True)
+    summary = train(train_dir, out / "run", config, resume=True)
     checkpoint = out / "run" / "best.pt"
     results: dict = {
         "graff_version": __version__,
@@ -105,10 +146,15 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
         "(images empty in truth and prediction left out), then mean over objects",
     }
     panels = []
-    for name in sets:
-        scores, data, preds = evaluate(checkpoint, out / "data" / name, "test")
+    for name, split, data_dir in (
+        ("test", "test", train_dir),
+        ("train", "train", train_dir),
+        *((name, "test", out / "data" / name) for name in sets if name != "own"),
+    ):
+        scores, data, preds = evaluate(checkpoint, data_dir, split)
         results[name] = scores
-        panels.append((data, preds, pick_examples(data, preds)))
+        if name != "train":
+            panels.append((data, preds, pick_examples(data, preds)))
     results["figure"] = str(save_figure(out / "predictions.png", panels, columns=4))
     write_json(results_path, results)
     return results

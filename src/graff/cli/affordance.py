@@ -114,9 +114,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     reproduce = actions.add_parser(
         "reproduce",
         help="render, train and evaluate: seen, novel and ContactDB IoU as JSON",
-        description="The whole Stage I experiment: render the built-in seen training set "
-        "and the novel and ContactDB evaluation sets, train, evaluate, write RESULTS "
-        "(resumable: rerun the same command to continue).",
+        description="The whole Stage I experiment: render the training set (built-in seen "
+        "categories or the ContactDB scans) and the evaluation sets (novel categories, unseen "
+        "instances, ContactDB), train, evaluate, write RESULTS (resumable: rerun the same "
+        "command to continue).",
+    )
+    reproduce.add_argument(
+        "--train-on",
+        choices=("builtin", "contactdb"),
+        default="builtin",
+        help="train on the built-in seen categories or on the ContactDB scans (default: builtin)",
     )
     reproduce.add_argument(
         "--preset", choices=("cpu", "paper"), default="cpu", help="training preset (cpu)"
@@ -124,16 +131,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     reproduce.add_argument(
         "--out",
         type=Path,
-        default=Path("runs/affordance_cpu"),
         metavar="DIR",
-        help="experiment folder: data, run, figure (runs/affordance_cpu)",
+        help="experiment folder: data, run, figure (runs/affordance_<preset>, "
+        "runs/affordance_contactdb_<preset> with --train-on contactdb)",
     )
     reproduce.add_argument(
         "--results",
         type=Path,
-        default=Path("results/affordance_cpu.json"),
         metavar="JSON",
-        help="results file (results/affordance_cpu.json)",
+        help="results file (results/affordance_<preset>.json, "
+        "results/affordance_contactdb_<preset>.json with --train-on contactdb)",
     )
     reproduce.add_argument("--workers", type=int, default=2, help="render processes (2)")
     # Defaults (None here) are graff.affordance.experiment.Experiment's.
@@ -225,9 +232,13 @@ def _predict(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from graff.affordance.experiment import Experiment, reproduce
 
+    stem = "affordance" if args.train_on == "builtin" else "affordance_contactdb"
+    out = args.out or Path("runs") / f"{stem}_{args.preset}"
+    results_path = args.results or Path("results") / f"{stem}_{args.preset}.json"
     results = reproduce(
         Experiment(
             preset=args.preset,
+            train_on=args.train_on,
             workers=args.workers,
             contactdb_root=args.contactdb_root,
             **{
@@ -236,8 +247,9 @@ def _reproduce(args: argparse.Namespace) -> int:
                 if (value := getattr(args, key)) is not None
             },
         ),
-        args.out,
-        args.results,
+        out,
+        results_path,
     )
-    print(json.dumps({k: results[k] for k in ("seen", "novel", "contactdb") if k in results}))
+    shown = ("test", "train", "instances", "novel", "contactdb")
+    print(json.dumps({k: results[k]["mean_iou"] for k in shown if k in results}))
     return 0

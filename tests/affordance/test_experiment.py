@@ -1,0 +1,68 @@
+"""``graff affordance reproduce``: which sets a model is trained and scored on."""
+
+from pathlib import Path
+
+import pytest
+
+from graff.affordance import experiment as exp
+from graff.affordance.experiment import Experiment, reproduce
+
+
+@pytest.fixture
+def fake_stage(monkeypatch, tmp_path):
+    """Record renders and evaluations instead of rendering and training."""
+    rendered: dict[str, dict] = {}
+    scored: list[tuple[str, str]] = []
+
+    def render(objects, out_dir, split="instance", **kwargs):
+        rendered[Path(out_dir).name] = {"objects": list(objects), "split": split, **kwargs}
+        return {"counts": {split: len(objects)}, "render_time_s": 0.0}
+
+    def evaluate(checkpoint, data_dir, split):
+        scored.append((Path(data_dir).name, split))
+        return {"mean_iou": 0.5}, None, None
+
+    monkeypatch.setattr(exp, "render_dataset", render)
+    monkeypatch.setattr(exp, "train", lambda *a, **k: {"train_time_s": 1.0, "best_val_iou": 0.5})
+    monkeypatch.setattr(exp, "evaluate", evaluate)
+    monkeypatch.setattr(exp, "pick_examples", lambda data, preds: [])
+    monkeypatch.setattr(exp, "save_figure", lambda path, panels, columns: path)
+    monkeypatch.setattr(exp, "contactdb_names", lambda root=None: ["apple", "mug"])
+    monkeypatch.setattr(
+        exp, "expand_objects", lambda names, root=None: [f"{n}-object" for n in names]
+    )
+    return rendered, scored, tmp_path
+
+
+def test_builtin_model_is_scored_on_its_splits_and_every_evaluation_set(fake_stage) -> None:
+    rendered, scored, tmp = fake_stage
+    results = reproduce(Experiment(), tmp / "x", tmp / "r.json")
+    assert rendered["seen"]["split"] == "sample"
+    assert scored == [
+        ("seen", "test"), ("seen", "train"), ("novel", "test"), ("instances", "test"),
+        ("contactdb", "test"),
+    ]  # fmt: skip
+    held_out = rendered["instances"]["objects"]
+    assert "seen-object-1" in held_out and not any(name.endswith("-0") for name in held_out)
+    assert {"test", "train", "novel", "instances", "contactdb"} <= set(results)
+    assert (tmp / "r.json").exists()
+
+
+def test_contactdb_model_trains_on_the_scans_split_by_view(fake_stage) -> None:
+    rendered, scored, tmp = fake_stage
+    reproduce(Experiment(train_on="contactdb"), tmp / "x", tmp / "r.json")
+    assert rendered["contactdb"]["split"] == "sample"
+    assert rendered["contactdb"]["objects"] == ["contactdb-object"]
+    assert ("contactdb", "test") in scored and ("contactdb", "train") in scored
+    assert "seen" not in rendered
+
+
+def test_contactdb_model_without_the_data_is_a_clear_error(fake_stage, monkeypatch) -> None:
+    monkeypatch.setattr(exp, "contactdb_names", lambda root=None: [])
+    with pytest.raises(FileNotFoundError, match="ContactDB folder"):
+        reproduce(Experiment(train_on="contactdb"), fake_stage[2] / "x", fake_stage[2] / "r.json")
+
+
+def test_unknown_training_set_is_rejected() -> None:
+    with pytest.raises(ValueError, match="builtin, contactdb"):
+        Experiment(train_on="ycb")
