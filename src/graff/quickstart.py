@@ -249,8 +249,8 @@ def _shipped(config: QuickstartConfig, out: Path) -> dict[str, Any]:
         env.close()
         results[folder.name] = {
             "policy": str(folder),
-            "mean": result["mean"],
-            "per_object": result["per_object"],
+            "mean": result.mean.as_dict(),
+            "per_object": {name: row.as_dict() for name, row in result.per_object.items()},
             "video": videos[1].name,
             "video_held": episode["held_last_50"],
         }

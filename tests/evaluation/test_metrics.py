@@ -54,11 +54,11 @@ def test_summary_rates():
         outcome(False, False, False),
     ]
     summary = metrics.summarise(rows)
-    assert summary["episodes"] == 4
-    assert summary["success"] == 0.5 and summary["stability"] == 0.5
-    assert summary["functionality"] == 0.5  # among successful grasps
-    assert summary["functional_grasps"] == 0.25
-    assert summary["final_affordance_distance"] == pytest.approx(np.mean([0.03, 0.1, 0.03, 0.03]))
+    assert summary.episodes == 4
+    assert summary.success == 0.5 and summary.stability == 0.5
+    assert summary.functionality == 0.5  # among successful grasps
+    assert summary.functional_grasps == 0.25
+    assert summary.final_affordance_distance == pytest.approx(np.mean([0.03, 0.1, 0.03, 0.03]))
     with pytest.raises(ValueError, match="no episodes"):
         metrics.summarise([])
 
@@ -91,3 +91,16 @@ def test_a_bad_object_name_fails_before_any_episode_runs():
     with pytest.raises(ValueError, match="unknown object 'mgu'"):
         evaluate(make_policy, ["mug", "mgu"], config=EvalConfig(episodes=1), progress=False)
     assert made == []
+
+
+def test_mean_over_objects_leaves_unmeasured_functionality_out():
+    measured = metrics.summarise([outcome(), outcome(functional=False, distance=0.1)])
+    failed = metrics.summarise([outcome(False, False, False)])
+    mean = metrics.mean_metrics([measured, failed])
+    assert mean.episodes == 3 and mean.success == pytest.approx(0.5)
+    assert mean.functionality == measured.functionality == 0.5
+    assert metrics.mean_metrics([failed]).functionality is None
+    assert set(mean.as_dict()) == {
+        "episodes", "success", "stability", "functionality", "functional_grasps",
+        "final_affordance_distance", "unstable",
+    }  # fmt: skip

@@ -43,4 +43,4 @@ def test_shipped_policy_reproduces_its_evaluation(folder: Path):
         EvalConfig(episodes=episodes, seed=int(expected["config"]["seed"])),
         progress=False,
     )
-    assert result["mean"]["success"] == pytest.approx(expected["mean"]["success"], abs=0.05)
+    assert result.mean.success == pytest.approx(expected["mean"]["success"], abs=0.05)

@@ -166,7 +166,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             )
             result = {"policy": spec, "grid": grid, "config": config.__dict__}
         else:
-            result = {"policy": spec, **evaluate(make_policy, objects, options, config, progress)}
+            evaluation = evaluate(make_policy, objects, options, config, progress)
+            result = {"policy": spec, **evaluation.to_json()}
         results.append(result)
     summary: dict[str, Any] = (
         results[0]

@@ -103,7 +103,7 @@ def _run(args: argparse.Namespace) -> int:
         **evaluate(
             lambda env: ScriptedExpert(env, expert), args.objects, options, config,
             progress=not args.no_progress,
-        ),
+        ).to_json(),
     }  # fmt: skip
     if args.out:
         write_results(result, args.out)

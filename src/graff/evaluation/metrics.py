@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -60,28 +60,62 @@ class EpisodeOutcome:
         return row
 
 
-def summarise(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float | None]:
-    """Rates over episodes.
+@dataclass(frozen=True)
+class GraspMetrics:
+    """Rates over a set of episodes (one object's, or a mean over objects).
 
     ``success`` and ``stability`` are shares of all episodes; ``functionality`` is the share
     of successful grasps that are functional (None, not measured, when none succeeded), and
-    ``functional_grasps`` the share of all episodes that are functional grasps.
+    ``functional_grasps`` the share of all episodes that are functional grasps; ``unstable``
+    the share of episodes a simulation instability ended.
     """
+
+    episodes: int
+    success: float
+    stability: float
+    functionality: float | None
+    functional_grasps: float
+    final_affordance_distance: float
+    unstable: float
+
+    def as_dict(self) -> dict[str, float | None]:
+        """The JSON form (the ``per_object`` and ``mean`` rows of ``--json``)."""
+        return asdict(self)
+
+
+def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
+    """The rates of :class:`GraspMetrics` over one object's episodes."""
     n = len(outcomes)
     if n == 0:
         raise ValueError("no episodes to summarise")
     successes = sum(o.success for o in outcomes)
     functional = sum(o.functional for o in outcomes)
-    distances = [o.affordance_distance for o in outcomes]
-    return {
-        "episodes": n,
-        "success": successes / n,
-        "stability": sum(o.stable for o in outcomes) / n,
-        "functionality": functional / successes if successes else None,
-        "functional_grasps": functional / n,
-        "final_affordance_distance": _nanmean(distances),
-        "unstable": sum(o.unstable for o in outcomes) / n,
-    }
+    return GraspMetrics(
+        episodes=n,
+        success=successes / n,
+        stability=sum(o.stable for o in outcomes) / n,
+        functionality=functional / successes if successes else None,
+        functional_grasps=functional / n,
+        final_affordance_distance=_nanmean([o.affordance_distance for o in outcomes]),
+        unstable=sum(o.unstable for o in outcomes) / n,
+    )
+
+
+def mean_metrics(rows: Sequence[GraspMetrics]) -> GraspMetrics:
+    """The mean over objects: episodes summed, each rate averaged over the objects that
+    measured it (functionality None where none did)."""
+    if not rows:
+        raise ValueError("no objects to average")
+    measured = [r.functionality for r in rows if r.functionality is not None]
+    return GraspMetrics(
+        episodes=sum(r.episodes for r in rows),
+        success=float(np.mean([r.success for r in rows])),
+        stability=float(np.mean([r.stability for r in rows])),
+        functionality=float(np.mean(measured)) if measured else None,
+        functional_grasps=float(np.mean([r.functional_grasps for r in rows])),
+        final_affordance_distance=_nanmean([r.final_affordance_distance for r in rows]),
+        unstable=float(np.mean([r.unstable for r in rows])),
+    )
 
 
 def _nanmean(values: Sequence[float]) -> float:

@@ -13,7 +13,7 @@ import csv
 import itertools
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +61,27 @@ class EvalConfig:
             )
         if self.force < 0 or self.perturb_steps < 1 or self.hold_steps < 1:
             raise ValueError("force must be >= 0; perturb_steps and hold_steps >= 1")
+
+
+@dataclass
+class Evaluation:
+    """What :func:`evaluate` measured: per-object and mean metrics, and every episode."""
+
+    per_object: dict[str, metrics.GraspMetrics]
+    mean: metrics.GraspMetrics
+    episodes: list[metrics.EpisodeOutcome]
+    config: EvalConfig
+    env_options: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON form written by ``--out`` and printed by ``--json``."""
+        return {
+            "per_object": {name: row.as_dict() for name, row in self.per_object.items()},
+            "mean": self.mean.as_dict(),
+            "episodes": [outcome.as_row() for outcome in self.episodes],
+            "config": asdict(self.config),
+            "env_options": self.env_options,
+        }
 
 
 def evenly_spread_yaws(episodes: int, low: float = 0.0, high: float = 180.0) -> np.ndarray:
@@ -155,8 +176,8 @@ def evaluate(
     env_options: dict[str, Any] | None = None,
     config: EvalConfig | None = None,
     progress: bool = True,
-) -> dict[str, Any]:
-    """Evaluate a policy on each object; returns per-object metrics, their mean and episodes.
+) -> Evaluation:
+    """Evaluate a policy on each object: per-object metrics, their mean and the episodes.
 
     Objects are names (as ``resolve_object`` takes them) or assets; all are resolved before
     the first episode, so a bad name is an error at once.
@@ -166,7 +187,8 @@ def evaluate(
     # Resolve every object first: a misspelt fifth object fails now, not after four objects.
     root = env_options.get("contactdb_root")
     assets = [resolve_object(name, contactdb_root=root) for name in objects]
-    per_object, episodes = {}, []
+    per_object: dict[str, metrics.GraspMetrics] = {}
+    episodes: list[metrics.EpisodeOutcome] = []
     bar = tqdm(
         total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
     )
@@ -180,35 +202,10 @@ def evaluate(
             bar.update()
         env.close()
         per_object[outcomes[0].object] = metrics.summarise(outcomes)
-        episodes.extend(o.as_row() for o in outcomes)
+        episodes.extend(outcomes)
     bar.close()
-    return {
-        "per_object": per_object,
-        "mean": mean_over(per_object.values()),
-        "episodes": episodes,
-        "config": asdict(config),
-        "env_options": env_options,
-    }
-
-
-def mean_over(rows: Sequence[dict[str, float | None]] | Any) -> dict[str, float | None]:
-    """Key-wise mean of metric dicts (episode counts are summed; a metric that was not
-    measured, None, is left out of its mean, and is None where no row measured it)."""
-    rows = list(rows)
-    if not rows:
-        return {}
-    out: dict[str, float | None] = {}
-    for key in rows[0]:
-        values = [r[key] for r in rows]
-        if key == "episodes":
-            out[key] = float(np.sum(values))
-            continue
-        measured = [float(v) for v in values if v is not None and np.isfinite(v)]
-        if key == "functionality":
-            out[key] = float(np.mean(measured)) if measured else None
-        else:
-            out[key] = float(np.mean(measured)) if measured else float("nan")
-    return out
+    mean = metrics.mean_metrics(list(per_object.values()))
+    return Evaluation(per_object, mean, episodes, config, env_options)
 
 
 def mean_and_std_over_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -240,14 +237,13 @@ def mass_scale_grid(
     assets = [resolve_object(name, contactdb_root=base.get("contactdb_root")) for name in objects]
     rows = []
     for mass_ratio, scale_ratio in itertools.product(mass_ratios, scale_ratios):
-        per_object = {}
+        per_object: dict[str, metrics.GraspMetrics] = {}
         for asset in assets:
             options = {**base, "mass": asset.mass * mass_ratio, "scale": asset.scale * scale_ratio}
             result = evaluate(make_policy, [asset], options, config, progress=progress)
-            per_object.update(result["per_object"])
-        rows.append(
-            {"mass_ratio": mass_ratio, "scale_ratio": scale_ratio, **mean_over(per_object.values())}
-        )
+            per_object.update(result.per_object)
+        mean = metrics.mean_metrics(list(per_object.values())).as_dict()
+        rows.append({"mass_ratio": mass_ratio, "scale_ratio": scale_ratio, **mean})
     return rows
 
 

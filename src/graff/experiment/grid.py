@@ -209,7 +209,7 @@ def eval_cell(
             "seed": seed,
             "condition": condition,
             "object": obj,
-            **{k: v for k, v in result.items() if k != "env_options"},
+            **{k: v for k, v in result.to_json().items() if k != "env_options"},
         },
     )
     return str(path)
