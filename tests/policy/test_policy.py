@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
+from stable_baselines3 import PPO
 
 import graff  # noqa: F401
 from graff.policy.agent import PolicyMismatchError, TrainedPolicy
 from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.network import GraffExtractor
-from graff.policy.train import latest_checkpoint, train
+from graff.policy.train import latest_checkpoint, resume, train
 
 STATE = ("proprio", "distances")
 
@@ -250,3 +251,25 @@ def test_exported_policy_evaluates_like_its_run(smoke_run, tmp_path, capsys):
     assert main(["evaluate", str(out), *args]) == 0
     from_export = json.loads(capsys.readouterr().out)
     assert from_run["per_object"] == from_export["per_object"]
+
+
+def _parameters(model_path: Path) -> dict[str, torch.Tensor]:
+    return PPO.load(model_path, device="cpu").policy.state_dict()
+
+
+def test_interrupted_and_resumed_run_continues_identically(tmp_path):
+    # Rollouts of 50 steps per env end where the (shortened) 50-step episodes do, so the
+    # checkpoint after the first update holds every env at an episode start: resuming
+    # replays those resets instead of re-seeding the envs.
+    config = TrainConfig.from_preset(
+        "smoke", objects=("mug",), env={"max_episode_steps": 50}, ppo_n_envs=2,
+        ppo_n_workers=1, ppo_n_steps=50, ppo_total_steps=200, ppo_checkpoint_every=100,
+    )  # fmt: skip
+    whole = train(config, tmp_path / "whole", progress=False)
+    part = train(config.with_ppo(total_steps=100), tmp_path / "part", progress=False)
+    assert PPO.load(part, device="cpu").num_timesteps == 100
+    resumed = resume(tmp_path / "part", progress=False, total_steps=200)
+    expected, got = _parameters(whole), _parameters(resumed)
+    assert expected.keys() == got.keys()
+    for name in expected:
+        torch.testing.assert_close(got[name], expected[name], rtol=0, atol=0, msg=name)

@@ -63,7 +63,7 @@ def contact_sheet(
     rows = math.ceil(len(assets) / cols)
     fig = Figure(figsize=(3.2 * cols, 3.4 * rows))
     for k, asset in enumerate(assets):
-        size = " x ".join(f"{100 * e:.0f}" for e in asset.extents)
+        size = " x ".join(f"{100 * e:.0f}" for e in asset.rest_extents)
         title = f"{asset.name} ({asset.split})\n{size} cm"
         _draw(asset, fig.add_subplot(rows, cols, k + 1, projection="3d"), title, max_faces, *VIEW)
     fig.suptitle("contact: grey 0 -> red 1 (affordance region > 0.5)", y=0.995)

@@ -197,7 +197,9 @@ class TrainingClock:
 
 
 class Checkpointer(BaseCallback):
-    """Saves model, optimiser, normaliser and RNG states atomically every ``every`` steps."""
+    """Saves model, optimiser, normaliser and RNG states atomically, at the first rollout
+    boundary after every ``every`` steps (after the update, so a resumed run starts where
+    this one goes on)."""
 
     def __init__(self, run: Path, every: int, clock: TrainingClock | None = None) -> None:
         super().__init__()
@@ -209,12 +211,14 @@ class Checkpointer(BaseCallback):
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every + 1) * self.every
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
         if self.num_timesteps >= self._next:
             save_checkpoint(self.model, self.run)
             if self.clock is not None:
                 self.clock.write(self.num_timesteps)
-            self._next += self.every
+            self._next = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
         return True
 
 
@@ -264,6 +268,7 @@ def save_checkpoint(model: PPO, run: Path) -> Path:
     extra = {
         "normalizer": model.get_vec_normalize_env(),
         "rng": _rng_state(),
+        "envs": model.get_env().env_method("resume_state"),
         "num_timesteps": model.num_timesteps,
     }
     atomic_write(folder / f"{stem}.pkl", lambda tmp: tmp.write_bytes(_dump_extra(extra)))
@@ -286,6 +291,7 @@ def _dump_extra(extra: dict[str, Any]) -> bytes:
         "ret_rms": normalizer.ret_rms if normalizer is not None else None,
         "returns": normalizer.returns.copy() if normalizer is not None else None,
         "rng": extra["rng"],
+        "envs": extra["envs"],
         "num_timesteps": extra["num_timesteps"],
     }
     return pickle.dumps(state)
@@ -336,6 +342,9 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
     set_random_seed(config.seed)
+    # Before any torch op: the initial weights' orthogonal init differs in its last bits
+    # with the number of threads, so a same-seed run is only identical with the same count.
+    torch.set_num_threads(config.ppo.torch_threads)
     # The envs come first, so a bad option or object leaves no half-made run folder behind.
     venv = normalize_observations(make_vec_env(config), config)
     try:
@@ -375,6 +384,7 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
         raise FileNotFoundError(f"{run}: no checkpoint to resume from; start again with train")
     model_path, state_path = found
     state = pickle.loads(state_path.read_bytes())
+    torch.set_num_threads(config.ppo.torch_threads)
     venv = normalize_observations(make_vec_env(config), config)
     if state["obs_rms"] is not None:
         venv.obs_rms = state["obs_rms"]
@@ -384,9 +394,28 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     model = PPO.load(
         model_path, env=venv, device=config.ppo.device, tensorboard_log=str(run / "tb")
     )
+    _restore_envs(model, venv, state.get("envs"))
     _set_rng_state(state["rng"])
     logger.info("resuming %s at step %d", run, model.num_timesteps)
     return learn(model, config, run, progress, reset=False)
+
+
+def _restore_envs(model: PPO, venv: VecNormalize, envs: list[dict] | None) -> None:
+    """Give each env its checkpointed random state. When every env was at the start of an
+    episode (the rollout ended where the episodes did), replay those resets so the run
+    continues exactly as it would have: same observations, normaliser and episode starts.
+    Otherwise the interrupted episodes start again from the restored random states."""
+    inner = venv.venv
+    inner._reset_seeds()  # PPO.load re-seeded the envs; the checkpointed states replace that
+    if not envs or len(envs) != inner.num_envs:
+        return
+    for index, env in enumerate(envs):
+        inner.env_method("restore_rng", env["rng"], indices=[index])
+    if all(env["at_episode_start"] for env in envs):
+        raw = inner.reset()  # the same resets the uninterrupted run made, not counted twice
+        venv.old_obs = raw
+        model._last_obs = venv.normalize_obs(raw)  # type: ignore[assignment]
+        model._last_episode_starts = np.ones(inner.num_envs, dtype=bool)
 
 
 def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:

@@ -151,6 +151,7 @@ class GraspEnv(gym.Env):
         self._last_terms: dict[str, float] = {}
         self._rest_com_z = 0.0
         self._steps = 0
+        self._reset_rng: dict[str, Any] | None = None
 
     # ---------------------------------------------------------------- set-up
     def _make_source(self, predictor: AffordanceSource | None) -> AffordanceSource:
@@ -318,6 +319,7 @@ class GraspEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
+        self._reset_rng = self.np_random.bit_generator.state  # a copy (a fresh dict)
         options = dict(options or {})
         unknown = set(options) - {"yaw", "object"}
         if unknown:
@@ -376,6 +378,18 @@ class GraspEnv(gym.Env):
         obs = self._observe(state)
         self._last_obs = obs
         return obs, self._reward(terms), False, False, self._info(state, terms)
+
+    def resume_state(self) -> dict[str, Any]:
+        """What a resumed training run restores: whether the episode has not stepped yet and
+        the random state that, restored before a reset, replays it (the state this episode's
+        reset drew from at its first step, the current one later)."""
+        at_start = self._steps == 0 and self._reset_rng is not None
+        rng = self._reset_rng if at_start else self.np_random.bit_generator.state
+        return {"at_episode_start": at_start, "rng": rng}
+
+    def restore_rng(self, rng: dict[str, Any]) -> None:
+        """Continue from a :meth:`resume_state` random state."""
+        self.np_random.bit_generator.state = rng
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
