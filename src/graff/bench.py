@@ -23,11 +23,14 @@ import json
 import time
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
 
 BENCHMARKS = ("env", "training")
 STATE_OBS = ("proprio", "distances")
@@ -67,7 +70,7 @@ def _env_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepper:
 def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepper:
     """Bare ``mj_step`` x frame skip on the env's model, from the env's reset state, with the
     controls the same actions command (absolute targets, or targets moved by each delta)."""
-    base = env.unwrapped
+    base: Any = env.unwrapped  # graff's GraspEnv or Adroit's MujocoEnv
     model, frame_skip = base.model, base.frame_skip
     low, high = model.actuator_ctrlrange.T
     env.reset(seed=seed)
@@ -78,7 +81,7 @@ def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepp
     start_ctrl = base.data.ctrl.copy()
     from graff.sim.grasp_env import delta_targets
 
-    config = getattr(base, "config", None)  # graff's env; Adroit's own has absolute targets
+    config: Any = getattr(base, "config", None)  # graff's env; Adroit's own has absolute targets
     delta = config is not None and config.action_mode == "delta"
     span = (config.action_delta if delta else 1.0) * (high - low)
 
@@ -111,7 +114,7 @@ def interleaved_rates(steppers: dict[str, _Stepper], steps: int, chunk: int = 10
 
 def _render_stepper(env: gym.Env) -> _Stepper:
     """One egocentric RGB-D render pass of ``env``'s current scene per step."""
-    return _Stepper(lambda i: env.unwrapped.render_egocentric(), lambda: None)
+    return _Stepper(lambda i: cast("GraspEnv", env.unwrapped).render_egocentric(), lambda: None)
 
 
 def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]:
@@ -127,8 +130,10 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
     paper_env = gym.make("graff/Grasp-v0", object=object_name, obs=STATE_OBS, physics="paper")
     image_env = gym.make("graff/Grasp-v0", object=object_name, obs=("image", *STATE_OBS))
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (256, state_env.action_space.shape[0])).astype(np.float32)
-    adroit_actions = rng.uniform(-1, 1, (256, adroit.action_space.shape[0])).astype(np.float32)
+    n_actions = cast(gym.spaces.Box, state_env.action_space).shape[0]
+    n_adroit_actions = cast(gym.spaces.Box, adroit.action_space).shape[0]
+    actions = rng.uniform(-1, 1, (256, n_actions)).astype(np.float32)
+    adroit_actions = rng.uniform(-1, 1, (256, n_adroit_actions)).astype(np.float32)
     rates = interleaved_rates(
         {
             "raw": _physics_stepper(state_env, actions),
@@ -152,11 +157,12 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
     for env in (state_env, paper_env, image_env, adroit):
         env.close()
     raw, state = rates["raw"], rates["state"]
+    grasp_env = cast("GraspEnv", state_env.unwrapped)
     return {
         "object": object_name,
-        "frame_skip": state_env.unwrapped.frame_skip,
-        "physics": state_env.unwrapped.config.physics,
-        "action_mode": state_env.unwrapped.config.action_mode,
+        "frame_skip": grasp_env.frame_skip,
+        "physics": grasp_env.config.physics,
+        "action_mode": grasp_env.config.action_mode,
         "raw_physics_steps_per_s": raw,
         "raw_physics_paper_steps_per_s": rates["raw_paper"],
         "ratio_raw_vs_paper_physics": raw / rates["raw_paper"],
@@ -225,7 +231,8 @@ def training_benchmark(
     alone = make_vec_env(config)
     alone.reset()
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (64, alone.num_envs, alone.action_space.shape[0]))
+    n_actions = cast(gym.spaces.Box, alone.action_space).shape[0]
+    actions = rng.uniform(-1, 1, (64, alone.num_envs, n_actions))
     actions = actions.astype(np.float32)
     torch.set_num_threads(config.ppo.torch_threads)
     model = PPO(
@@ -249,7 +256,9 @@ def training_benchmark(
             elapsed["training"] += time.perf_counter() - start
     finally:
         alone.close()
-        model.get_env().close()
+        train_env = model.get_env()
+        assert train_env is not None  # PPO was built with its env
+        train_env.close()
     env_rate_ = updates * per_update / elapsed["env"]
     train_rate = updates * per_update / elapsed["training"]
     return {

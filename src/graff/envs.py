@@ -35,4 +35,4 @@ def make_grasp_env(
     return GraspEnv(render_mode=render_mode, predictor=predictor, **options)
 
 
-make_grasp_env.metadata = GraspEnv.metadata  # type: ignore[attr-defined]  (read by gym.make)
+make_grasp_env.metadata = GraspEnv.metadata  # type: ignore[attr-defined]  # read by gym.make

@@ -22,12 +22,15 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from graff.io import read_json, write_json
 from graff.objects.builtin import CATEGORIES
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
 
 SEEN = ("mug", "hammer", "pan", "knife")
 NOVEL = ("saucepan", "axe")
@@ -243,7 +246,7 @@ def _shipped(config: QuickstartConfig, out: Path) -> dict[str, Any]:
             progress=False,
         )
         env = gym.make("graff/Grasp-v0", object=objects[0], render_mode="rgb_array", **eval_options)
-        yaw = float(np.mean(env.unwrapped.yaw_range))
+        yaw = float(np.mean(cast("GraspEnv", env.unwrapped).yaw_range))
         videos = [out / "report" / f"shipped-{folder.name}.{ext}" for ext in ("mp4", "gif")]
         episode = record_episode(env, make_policy(env), videos, seed=config.seed, yaw=yaw)
         env.close()

@@ -33,13 +33,16 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
 from graff.sim import entities, task
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
 
 ARM_JOINTS = ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz", "WRJ1", "WRJ0")
 """Joints the inverse kinematics moves: the 6-DoF arm and the 2-DoF wrist."""
@@ -514,7 +517,7 @@ class ScriptedExpert:
 
     def reset(self, plan: GraspPlan | None = None) -> None:
         """Plan a new episode: call after ``env.reset`` (``plan``: execute this grasp)."""
-        base = self.env.unwrapped
+        base = cast("GraspEnv", self.env.unwrapped)
         if base.model is not self._model:
             self._bind(base.model)
         assert self._ik is not None and self._hand is not None
@@ -538,7 +541,7 @@ class ScriptedExpert:
 
     def _rehearse(self, plan: GraspPlan) -> bool:
         """Whether ``plan``, executed in a noise-free copy of the current scene, succeeds."""
-        base = self.env.unwrapped
+        base = cast("GraspEnv", self.env.unwrapped)
         if self._rehearsal is None or self._rehearsal[0] is not base.model:
             scene = self._rehearsal_env(base)
             self._rehearsal = (base.model, scene, ScriptedExpert(scene, self.config))
@@ -607,7 +610,7 @@ class ScriptedExpert:
         with ``J^T m g``; a position servo settles ``torque / kp`` short of its target.
         """
         assert self._ik is not None
-        base = self.env.unwrapped
+        base = cast("GraspEnv", self.env.unwrapped)
         model, ik = base.model, self._ik
         body = model.body(entities.OBJECT_BODY).id
         ik.forward(base.data.qpos, self._q_ik)
@@ -618,7 +621,7 @@ class ScriptedExpert:
 
     def _carried_fraction(self) -> float:
         """Fraction of the object's weight the hand carries: what the table no longer does."""
-        base = self.env.unwrapped
+        base = cast("GraspEnv", self.env.unwrapped)
         model, data = base.model, base.data
         body = model.body(entities.OBJECT_BODY).id
         bodies = model.geom_bodyid
@@ -650,7 +653,7 @@ class ScriptedExpert:
         if self.plan is None or self._ik is None:
             raise RuntimeError("call reset() after env.reset() before act()")
         cfg, plan = self.config, self.plan
-        base = self.env.unwrapped
+        base = cast("GraspEnv", self.env.unwrapped)
         t = self._step
         self._step += 1
         self.phase = cfg.phase_at(t)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
 from graff.cli.evaluate import add_protocol_options
@@ -20,6 +20,7 @@ from graff.cli.sim import add_task_options, task_options
 
 if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
+    from graff.sim.grasp_env import GraspEnv
 
 _DESCRIPTION = (
     "Run the scripted expert (privileged state: object pose and ground-truth affordance "
@@ -141,7 +142,7 @@ def record_videos(
             "graff/Grasp-v0", object=name, render_mode="rgb_array", **(env_options or {})
         )
         policy = ScriptedExpert(env, expert)
-        stem = env.unwrapped.asset.name.replace(":", "_")
+        stem = cast("GraspEnv", env.unwrapped).asset.name.replace(":", "_")
         for k, yaw in enumerate(yaws):
             path = folder / f"{stem}-{k}.mp4"
             record_episode(env, policy, path, seed=config.seed + k, yaw=float(yaw))

@@ -15,7 +15,7 @@ import logging
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import mujoco
@@ -29,6 +29,9 @@ from graff.objects.asset import ObjectAsset
 from graff.objects.registry import resolve_object
 from graff.sim import task
 from graff.sim.policy import Policy
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
 
 logger = logging.getLogger(__name__)
 
@@ -136,7 +139,7 @@ def stability_test_with_policy(
 ) -> bool:
     """Push the held object along each of the six axes in turn while the policy keeps acting
     (the authors' protocol); stable if it stays held through all six pushes."""
-    unwrapped = env.unwrapped
+    unwrapped = cast("GraspEnv", env.unwrapped)
     try:
         for direction in range(6):
             unwrapped.apply_force(direction, force)
@@ -152,7 +155,7 @@ def stability_test_with_policy(
 def stability_test(env: gym.Env, force: float, steps: int) -> bool:
     """Push the held object along each of the six axes, each from the same state, controls
     held (the paper's protocol)."""
-    unwrapped = env.unwrapped
+    unwrapped = cast("GraspEnv", env.unwrapped)
     model, data = unwrapped.model, unwrapped.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(model, spec))
@@ -195,7 +198,7 @@ def evaluate(
     for asset in assets:
         env = gym.make("graff/Grasp-v0", object=asset, **env_options)
         policy = make_policy(env)
-        yaws = evenly_spread_yaws(config.episodes, *env.unwrapped.yaw_range)
+        yaws = evenly_spread_yaws(config.episodes, *cast("GraspEnv", env.unwrapped).yaw_range)
         outcomes = []
         for k, yaw in enumerate(yaws):
             outcomes.append(run_episode(env, policy, config.seed + k, yaw, config))

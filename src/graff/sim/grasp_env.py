@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -108,7 +108,8 @@ class GraspEnv(gym.Env):
         **options: fields of :class:`~graff.sim.config.EnvConfig`.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 100}
+    # Gymnasium declares ``metadata`` an instance attribute, so it is not a ClassVar here.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 100}  # noqa: RUF012
 
     def __init__(
         self,
@@ -494,6 +495,7 @@ class GraspEnv(gym.Env):
         info = {**self._last_info, "unstable": True, "success": False, "held": False}
         info.update(grabbed=False, lifted=False)
         info.update({f"reward_{name}": value for name, value in terms.items()})
+        assert self._last_obs is not None  # set by reset(), before any step
         obs = {key: value.copy() for key, value in self._last_obs.items()}  # never shared
         return obs, self._reward(terms), False, True, info
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import imageio.v2 as imageio
@@ -12,6 +12,9 @@ import numpy as np
 
 from graff.sim import task
 from graff.sim.policy import Policy
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | Path, fps: int) -> Path:
@@ -50,18 +53,18 @@ def record_episode(
         raise ValueError("record_episode needs an env made with render_mode='rgb_array'")
     obs, info = env.reset(seed=seed, options=None if yaw is None else {"yaw": yaw})
     policy.reset()
-    frames = [env.render()]
+    frames = [cast(np.ndarray, env.render())]  # rgb_array mode: one frame per call
     successes, total_reward, steps = [], 0.0, 0
     done = False
     while not done:
         obs, reward, terminated, truncated, info = env.step(policy.act(obs))
-        total_reward += reward
+        total_reward += float(reward)
         successes.append(bool(info["held"]))
         steps += 1
         done = terminated or truncated
         if steps % every == 0 or done:
-            frames.append(env.render())
-    fps = 1 / (env.unwrapped.dt * every)
+            frames.append(cast(np.ndarray, env.render()))
+    fps = 1 / (cast("GraspEnv", env.unwrapped).dt * every)
     for target in paths:
         gif = target.suffix.lower() == ".gif"
         save_video(
