@@ -213,6 +213,7 @@ class SceneRenderer:
 
     def object_mask(self, view: ObjectView) -> np.ndarray:
         """Pixels whose visible surface belongs to the object (its silhouette, unoccluded)."""
+        assert view.geoms is not None  # the scene renders with segmentation
         return np.isin(view.geoms, self._object_geoms)
 
 

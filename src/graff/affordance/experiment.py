@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 from graff import __version__
 from graff.affordance.dataset import expand_objects, render_dataset
@@ -87,9 +88,17 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     out = Path(out_dir)
     config = preset(experiment.preset, epochs=experiment.epochs)
     size = config.model.image_size
-    render = {"seed": experiment.seed, "image_size": size, "workers": experiment.workers}
+    render: dict[str, Any] = {
+        "seed": experiment.seed,
+        "image_size": size,
+        "workers": experiment.workers,
+    }
     have_contactdb = bool(contactdb_names(experiment.contactdb_root))
-    evaluation = {"split": "test", "n_per_object": experiment.eval_per_object, **render}
+    evaluation: dict[str, Any] = {
+        "split": "test",
+        "n_per_object": experiment.eval_per_object,
+        **render,
+    }
     if experiment.train_on == "contactdb":
         if not have_contactdb:
             raise FileNotFoundError(

@@ -23,6 +23,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -140,7 +141,7 @@ def train(
     model = build_model(config.model)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     generator = torch.Generator().manual_seed(config.seed)
-    state = {"epoch": 0, "best_iou": -1.0, "elapsed_s": 0.0, "history": []}
+    state: dict[str, Any] = {"epoch": 0, "best_iou": -1.0, "elapsed_s": 0.0, "history": []}
     if resume and last_path.exists():
         state = _restore(last_path, config, model, optimiser, generator)
         logger.info("resuming %s at epoch %d", out, state["epoch"])
