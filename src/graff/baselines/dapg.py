@@ -33,10 +33,11 @@ import time
 from collections import defaultdict
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBufferSamples
 from stable_baselines3.common.policies import ActorCriticPolicy
@@ -123,6 +124,7 @@ class DemoData:
 def fit_normalizer(venv: VecNormalize, observations: dict[str, np.ndarray]) -> None:
     """Set ``venv``'s observation statistics from the demos' observations and freeze them."""
     if venv.norm_obs:
+        assert venv.norm_obs_keys is not None  # VecNormalize sets them with norm_obs
         for key in venv.norm_obs_keys:
             rms = RunningMeanStd(shape=observations[key].shape[1:])
             rms.update(observations[key])
@@ -212,6 +214,7 @@ class DAPG(PPO):
         clipped = th.clamp(ratio, 1 - clip_range, 1 + clip_range)
         policy_loss = -th.min(advantages * ratio, advantages * clipped).mean()
         value_loss = F.mse_loss(rollout.returns, values.flatten())
+        assert entropy is not None  # Gaussian actions: the entropy is analytic
         entropy_loss = -entropy.mean()
         loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
         terms = {
@@ -232,7 +235,8 @@ class DAPG(PPO):
         """One PPO update (``n_epochs`` passes over the rollout) with the demo term."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        clip_range = self.clip_range(self._current_progress_remaining)
+        # SB3 annotates clip_range as float | Schedule; _setup_model makes it a Schedule.
+        clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
         iteration = self._n_updates // self.n_epochs
         logged: dict[str, list[float]] = defaultdict(list)
         for _ in range(self.n_epochs):
@@ -283,13 +287,18 @@ def train_dapg(
     set_random_seed(config.seed)
     venv = normalize_observations(make_vec_env(config), config)
     try:
-        recorded.check_compatible(venv.observation_space, venv.action_space, config.prior)
+        recorded.check_compatible(
+            cast(spaces.Dict, venv.observation_space),
+            cast(spaces.Box, venv.action_space),
+            config.prior,
+        )
     except ValueError:
         venv.close()
         raise
     observations, actions = recorded.flatten()
     fit_normalizer(venv, observations)
-    data = DemoData(venv.normalize_obs(observations), actions, obs_noise)
+    normalized = cast(dict[str, np.ndarray], venv.normalize_obs(observations))  # dict in, dict out
+    data = DemoData(normalized, actions, obs_noise)
     run.mkdir(parents=True, exist_ok=True)
     write_json(
         run / "config.json",

@@ -38,7 +38,7 @@ import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import h5py
@@ -139,7 +139,10 @@ class Demos:
         self, observation_space: spaces.Dict, action_space: spaces.Box, prior: str
     ) -> None:
         """Raise :class:`DemoMismatchError` unless the demos fit an env's spaces and prior."""
-        env_shapes = {key: tuple(space.shape) for key, space in observation_space.spaces.items()}
+        env_shapes = {
+            key: tuple(cast(spaces.Box, space).shape)
+            for key, space in observation_space.spaces.items()
+        }
         problems = []
         priors = sorted({str(e.env_options.get("prior")) for e in self.episodes})
         if priors != [prior]:

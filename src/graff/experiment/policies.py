@@ -6,7 +6,7 @@ policy factory it is given and knows nothing of where policies come from.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 
@@ -37,7 +37,7 @@ def policy_factory(spec: str, deterministic: bool = True) -> tuple[PolicyFactory
     trained = TrainedPolicy(spec, deterministic=deterministic)
 
     def make(env: gym.Env) -> Policy:
-        trained.check_compatible(env.observation_space)
+        trained.check_compatible(cast(gym.spaces.Dict, env.observation_space))
         return trained
 
     return make, trained.env_options

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pickle
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -56,9 +56,11 @@ class TrainedPolicy:
 
     def check_compatible(self, observation_space: gym.spaces.Dict) -> None:
         """Raise :class:`PolicyMismatchError` unless the env's observations fit the policy."""
-        saved = self.model.observation_space
-        mine = {k: _channels_first(v) for k, v in observation_space.spaces.items()}
-        theirs = {k: tuple(v.shape) for k, v in saved.spaces.items()}
+        saved = cast(gym.spaces.Dict, self.model.observation_space)
+        boxes = cast(dict[str, gym.spaces.Box], observation_space.spaces)
+        saved_boxes = cast(dict[str, gym.spaces.Box], saved.spaces)
+        mine = {k: _channels_first(v) for k, v in boxes.items()}
+        theirs = {k: tuple(v.shape) for k, v in saved_boxes.items()}
         if mine != theirs:
             raise PolicyMismatchError(
                 f"policy {self.run} expects observations {theirs}, but the env gives {mine}"

@@ -8,6 +8,8 @@ heads of [512, 512] are SB3's ``net_arch``, see :data:`POLICY_KWARGS`.
 
 from __future__ import annotations
 
+from typing import cast
+
 import gymnasium as gym
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -27,6 +29,7 @@ class GraffExtractor(BaseFeaturesExtractor):
 
     def __init__(self, observation_space: gym.spaces.Dict) -> None:
         keys = set(observation_space.spaces)
+        boxes = cast(dict[str, gym.spaces.Box], observation_space.spaces)
         state_keys = [k for k in STATE_KEYS if k in keys]
         if not keys <= {"image", *STATE_KEYS}:
             raise ValueError(f"GraffExtractor: unknown observation streams {sorted(keys)}")
@@ -35,7 +38,7 @@ class GraffExtractor(BaseFeaturesExtractor):
         self.state_keys = state_keys
         self.cnn: nn.Module | None = None
         if "image" in keys:
-            channels, height, width = observation_space["image"].shape
+            channels, height, width = boxes["image"].shape
             conv = nn.Sequential(
                 nn.Conv2d(channels, 32, kernel_size=8, stride=4),
                 nn.ReLU(),
@@ -50,7 +53,7 @@ class GraffExtractor(BaseFeaturesExtractor):
             self.cnn = nn.Sequential(conv, nn.Linear(flat, HIDDEN), nn.ReLU())
         self.mlp: nn.Module | None = None
         if state_keys:
-            size = sum(int(observation_space[k].shape[0]) for k in state_keys)
+            size = sum(int(boxes[k].shape[0]) for k in state_keys)
             self.mlp = nn.Sequential(
                 nn.Linear(size, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN), nn.ReLU()
             )

@@ -25,12 +25,13 @@ import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
@@ -63,19 +64,19 @@ EPISODE_FIELDS = (
 class EpisodeStats(gym.Wrapper):
     """Adds ``info["episode_stats"]`` at the end of each episode: success and term sums."""
 
-    def reset(self, **kwargs):
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self._held: list[bool] = []
         self._terms = dict.fromkeys(REWARD_FIELDS, 0.0)
         self._return = 0.0
         self._length = 0
         return self.env.reset(**kwargs)
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._held.append(bool(info["held"]))
         for key in self._terms:
             self._terms[key] += info[key]
-        self._return += reward
+        self._return += float(reward)
         self._length += 1
         if terminated or truncated:
             info["episode_stats"] = {
@@ -256,7 +257,7 @@ def _set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def save_checkpoint(model: PPO, run: Path) -> Path:
+def save_checkpoint(model: BaseAlgorithm, run: Path) -> Path:
     """Write ``checkpoints/step_<N>.{zip,pkl}`` and point ``latest.json`` at them."""
     folder = run / "checkpoints"
     stem = f"step_{model.num_timesteps:012d}"
@@ -271,7 +272,7 @@ def save_checkpoint(model: PPO, run: Path) -> Path:
     return folder / f"{stem}.zip"
 
 
-def _save_model(model: PPO, path: Path) -> None:
+def _save_model(model: BaseAlgorithm, path: Path) -> None:
     def write(tmp: Path) -> None:
         with tmp.open("wb") as f:
             model.save(f)
@@ -414,7 +415,9 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
         save_policy(model, run)
         clock.write(model.num_timesteps)
     finally:
-        model.get_env().close()
+        train_env = model.get_env()
+        assert train_env is not None  # PPO was built with its env
+        train_env.close()
     return run / "model.zip"
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -103,7 +103,11 @@ class WorkerPoolVecEnv(VecEnv):
         for share in self._shares:
             remote, work_remote = context.Pipe()
             fns = CloudpickleWrapper([env_fns[i] for i in share])
-            process = context.Process(target=_worker, args=(work_remote, remote, fns), daemon=True)
+            # typeshed's BaseContext (what get_context(str) returns) lacks Process; every
+            # concrete context has it.
+            process = context.Process(  # type: ignore[attr-defined]
+                target=_worker, args=(work_remote, remote, fns), daemon=True
+            )
             process.start()
             work_remote.close()
             self.remotes.append(remote)
@@ -228,5 +232,6 @@ class WorkerPoolVecEnv(VecEnv):
 def _concatenate(parts: Sequence[VecEnvObs]) -> VecEnvObs:
     """Stack the workers' batched observations along the env axis."""
     if isinstance(parts[0], dict):
-        return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
-    return np.concatenate(parts)
+        dicts = cast(Sequence[dict[str, np.ndarray]], parts)
+        return {key: np.concatenate([part[key] for part in dicts]) for key in dicts[0]}
+    return np.concatenate(cast(Sequence[np.ndarray], parts))

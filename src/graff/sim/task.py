@@ -14,7 +14,7 @@ expert's rehearsal, videos) imports these instead of restating them.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable
 from typing import Any
 
 EPISODE_STEPS = 200
@@ -37,13 +37,13 @@ def is_held(
     return thumb_contacts > 0 and finger_contacts > 0 and object_table_contacts == 0 and lifted
 
 
-def episode_success(held: Sequence[bool], hold_steps: int = HOLD_STEPS) -> bool:
+def episode_success(held: Iterable[bool], hold_steps: int = HOLD_STEPS) -> bool:
     """True when the last ``hold_steps`` entries of the per-step ``held`` flags are all True."""
     held = list(held)
     return len(held) >= hold_steps and all(held[-hold_steps:])
 
 
-def held_streak(held: Sequence[bool]) -> int:
+def held_streak(held: Iterable[bool]) -> int:
     """Consecutive held steps at the end of an episode."""
     held = list(held)
     return next((i for i, h in enumerate(reversed(held)) if not h), len(held))
