@@ -162,13 +162,15 @@ def train_cell(spec_dict: dict[str, Any], method: str, seed: int, out: str) -> s
         return str(run)
     if run.exists():  # started but no checkpoint yet: start it again
         shutil.rmtree(run)
+    method_options = METHODS[method]
+    assert method_options is not None  # the expert is evaluated, never trained
     settings = spec.train
     overrides = {"ppo_total_steps": settings["steps"]} if "steps" in settings else {}
     if "n_envs" in settings:
         overrides["ppo_n_envs"] = settings["n_envs"]
     config = TrainConfig.from_preset(
         settings.get("preset", "cpu"),
-        **METHODS[method],
+        **method_options,
         objects=spec.objects,
         obs=tuple(settings.get("obs", ("proprio", "distances"))),
         seed=seed,
@@ -330,6 +332,6 @@ def _init_ray(address: str):
     except ImportError as err:
         raise RuntimeError("--address needs Ray: pip install 'graff[ray]'") from err
     if not ray.is_initialized():
-        kwargs = {"include_dashboard": False, "log_to_driver": False}
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
         ray.init(**kwargs) if address == "local" else ray.init(address=address, **kwargs)
     return ray

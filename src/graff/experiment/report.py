@@ -165,9 +165,8 @@ def plot_curves(out: Path, methods: list[str], path: Path) -> tuple[Path, dict[s
                 ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
             if column == "success":
                 hits = [samples_to_level(r, SUCCESS_LEVEL) for r in runs]
-                to_level[method] = (
-                    float(np.mean(hits)) if all(h is not None for h in hits) else None
-                )
+                reached = [h for h in hits if h is not None]
+                to_level[method] = float(np.mean(reached)) if len(reached) == len(hits) else None
         if not curves:
             ax.text(0.5, 0.5, "no finished episode yet", ha="center", transform=ax.transAxes)
         if column == "success":

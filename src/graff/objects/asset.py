@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 import trimesh
@@ -381,7 +381,7 @@ def _float32_exact(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 def _export_ply(mesh: trimesh.Trimesh, path: Path) -> None:
     plain = trimesh.Trimesh(vertices=mesh.vertices, faces=np.asarray(mesh.faces), process=False)
-    path.write_bytes(plain.export(file_type="ply", encoding="binary"))
+    path.write_bytes(cast(bytes, plain.export(file_type="ply", encoding="binary")))
 
 
 def _load_array(folder: Path, rel: str | None) -> np.ndarray | None:

@@ -190,7 +190,7 @@ class EnvConfig:
             raise ConfigError("distance_threshold and lift_height must be >= 0")
 
     @property
-    def objects(self) -> tuple[str, ...]:
+    def objects(self) -> tuple[str | ObjectAsset, ...]:
         if isinstance(self.object, (list, tuple)):
             return tuple(self.object)
         return (self.object,)
