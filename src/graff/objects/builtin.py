@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import trimesh
@@ -40,6 +41,7 @@ from graff.objects.shapes import (
 
 Params = dict[str, float]
 Builder = Callable[[Params], list[Part]]
+FloatOrArray = TypeVar("FloatOrArray", float, np.ndarray)
 X_AXIS, Y_AXIS, Z_AXIS = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
@@ -174,7 +176,8 @@ def _side_handle(p: Params, profile: np.ndarray, top: float, bottom: float) -> l
     """A C-shaped handle on the +x side of a vessel between heights ``top`` and ``bottom``."""
     inset = p["wall"] / 2
     ends = [(float(np.interp(z, profile[:, 1], profile[:, 0])) - inset, z) for z in (top, bottom)]
-    meshes = arc_handle(*ends, p["handle_reach"], p["handle_w"], p["handle_t"])
+    upper, lower = ends
+    meshes = arc_handle(upper, lower, p["handle_reach"], p["handle_w"], p["handle_t"])
     return _parts("handle", meshes, functional=True)
 
 
@@ -343,7 +346,7 @@ def _light_bulb(p: Params) -> list[Part]:
 def _mouse(p: Params) -> list[Part]:
     length, height, peak = p["length"], p["height"], p["hump"] * p["length"]
 
-    def top(x: np.ndarray) -> np.ndarray:  # height of the dome's crest line
+    def top(x: FloatOrArray) -> FloatOrArray:  # height of the dome's crest line
         return height * (1 - 0.5 * ((x - peak) / (length / 2)) ** 2)
 
     a = np.linspace(0.0, 2 * np.pi, 28, endpoint=False)

@@ -33,6 +33,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -178,6 +179,7 @@ def _resolve_root(root: str | Path | None, required: bool) -> Path | None:
 
 def _read(name: str, root: str | Path | None) -> _Source:
     base = _resolve_root(root, required=True)
+    assert base is not None  # required=True raises instead
     folder = base / name
     if not folder.is_dir():
         available = ", ".join(contactdb_names(base)) or "none"
@@ -200,11 +202,12 @@ def _read(name: str, root: str | Path | None) -> _Source:
     pieces = []
     for k, entry in enumerate(meta["pieces"]):
         try:
-            rel, euler = entry["file"], [float(a) for a in entry.get("euler", (0, 0, 0))]
+            rel = entry["file"]
+            ai, aj, ak = (float(a) for a in entry.get("euler", (0, 0, 0)))
         except (KeyError, TypeError, ValueError) as err:
             raise AssetError(f"{meta_path}: piece {k} needs 'file' and 3 'euler' angles") from err
         raw = load_mesh(folder / rel)
-        transform = euler_matrix(*euler, axes=MUJOCO_EULER_AXES)
+        transform = euler_matrix(ai, aj, ak, axes=MUJOCO_EULER_AXES)
         vertices = trimesh.transform_points(np.asarray(raw.vertices) * scale, transform)
         pieces.append(convex_piece(vertices))
     points = np.asarray(meta["contact_points"], dtype=np.float64).reshape(-1, 3)
@@ -259,4 +262,4 @@ def _pieces_surface(pieces: list[trimesh.Trimesh]) -> trimesh.Trimesh:
             piece.vertices, piece.faces, max_edge=VISUAL_EDGE, max_iter=12
         )
         surfaces.append(trimesh.Trimesh(vertices, faces, process=False))
-    return trimesh.util.concatenate(surfaces)
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(surfaces))  # Trimeshes in, one out

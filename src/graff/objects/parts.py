@@ -13,8 +13,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import cast
 
 import numpy as np
+import numpy.typing as npt
 import trimesh
 from trimesh.transformations import rotation_matrix, translation_matrix
 
@@ -23,6 +25,7 @@ from graff.objects.asset import (
     FRONT_YAW_RANGE_DEG,
     AssetError,
     ObjectAsset,
+    Split,
     affordance_direction,
 )
 
@@ -110,7 +113,7 @@ def ring_segments(
 
 def place(
     mesh: trimesh.Trimesh,
-    position: Sequence[float] = (0.0, 0.0, 0.0),
+    position: npt.ArrayLike = (0.0, 0.0, 0.0),
     axis: Sequence[float] | None = None,
     angle: float = 0.0,
 ) -> trimesh.Trimesh:
@@ -126,7 +129,7 @@ def place(
 def assemble(
     name: str,
     category: str,
-    split: str,
+    split: Split,
     parts: Sequence[Part],
     contact: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     mass: float = 1.0,
@@ -148,7 +151,7 @@ def assemble(
         )
         visuals.append(trimesh.Trimesh(vertices, faces, process=False))
         functional.append(np.full(len(vertices), part.functional))
-    visual = trimesh.util.concatenate(visuals)
+    visual = cast(trimesh.Trimesh, trimesh.util.concatenate(visuals))  # Trimeshes in, one out
     functional_mask = np.concatenate(functional)
 
     offset = rest_offset(np.vstack([p.vertices for p in pieces]))

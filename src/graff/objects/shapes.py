@@ -13,6 +13,7 @@ import itertools
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 import trimesh
 from trimesh.transformations import rotation_matrix
 
@@ -35,7 +36,7 @@ def rounded_rect(
         (-width / 2 + r, -height / 2 + r),
         (width / 2 - r, -height / 2 + r),
     ]
-    points = []
+    points: list[tuple[float, float]] = []
     for k, (cu, cv) in enumerate(corners):
         angles = np.linspace(k * np.pi / 2, (k + 1) * np.pi / 2, n_arc + 1)
         points.extend(zip(cu + r * np.cos(angles), cv + r * np.sin(angles), strict=True))
@@ -72,7 +73,7 @@ def extrude(outline: np.ndarray, z0: float, z1: float) -> trimesh.Trimesh:
 def sweep(
     path: np.ndarray,
     sections: np.ndarray | Sequence[np.ndarray],
-    up: Sequence[float] = (0.0, 0.0, 1.0),
+    up: npt.ArrayLike = (0.0, 0.0, 1.0),
     closed: bool = False,
 ) -> list[trimesh.Trimesh]:
     """Convex pieces along a polyline: piece k is the hull of cross-sections k and k + 1.
@@ -84,8 +85,10 @@ def sweep(
     """
     path = np.asarray(path, dtype=float)
     n = len(path)
-    single = isinstance(sections, np.ndarray) and sections.ndim == 2
-    profiles = [sections] * n if single else list(sections)
+    if isinstance(sections, np.ndarray) and sections.ndim == 2:
+        profiles = [sections] * n
+    else:
+        profiles = list(sections)
     if closed:
         tangents = np.roll(path, -1, axis=0) - np.roll(path, 1, axis=0)
     else:
@@ -103,7 +106,7 @@ def sweep(
 
 
 def along_x(
-    stations: Sequence[float], sections: np.ndarray | Sequence[np.ndarray]
+    stations: npt.ArrayLike, sections: np.ndarray | Sequence[np.ndarray]
 ) -> list[trimesh.Trimesh]:
     """:func:`sweep` along the x axis through x = ``stations`` (u = +y, v = +z)."""
     xs = np.asarray(stations, dtype=float)
@@ -130,8 +133,8 @@ def tool_handle(
 
 
 def arc_handle(
-    top: Sequence[float],
-    bottom: Sequence[float],
+    top: npt.ArrayLike,
+    bottom: npt.ArrayLike,
     reach: float,
     width: float,
     thickness: float,
@@ -150,7 +153,7 @@ def arc_handle(
 
 
 def loop(
-    centre: Sequence[float],
+    centre: npt.ArrayLike,
     radii: Sequence[float],
     band: float,
     thickness: float,
@@ -262,7 +265,7 @@ def _face_below(triangles: np.ndarray, normals: np.ndarray, point: np.ndarray) -
         if bary.min() >= -1e-9:
             z = triangles[f, :, 2] @ bary
             if z < best_z:
-                best, best_z = f, z
+                best, best_z = int(f), z
     return best
 
 
