@@ -25,7 +25,7 @@ import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, SupportsFloat
+from typing import Any, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
@@ -266,10 +266,12 @@ def save_checkpoint(model: BaseAlgorithm, run: Path) -> Path:
     folder = run / "checkpoints"
     stem = f"step_{model.num_timesteps:012d}"
     _save_model(model, folder / f"{stem}.zip")
+    venv = model.get_env()
+    assert venv is not None, "a training model has its envs"
     extra = {
         "normalizer": model.get_vec_normalize_env(),
         "rng": _rng_state(),
-        "envs": model.get_env().env_method("resume_state"),
+        "envs": venv.env_method("resume_state"),
         "num_timesteps": model.num_timesteps,
     }
     atomic_write(folder / f"{stem}.pkl", lambda tmp: tmp.write_bytes(_dump_extra(extra)))
@@ -413,9 +415,9 @@ def _restore_envs(model: PPO, venv: VecNormalize, envs: list[dict] | None) -> No
     for index, env in enumerate(envs):
         inner.env_method("restore_rng", env["rng"], indices=[index])
     if all(env["at_episode_start"] for env in envs):
-        raw = inner.reset()  # the same resets the uninterrupted run made, not counted twice
+        raw = cast(dict[str, np.ndarray], inner.reset())  # the resets the run made, once
         venv.old_obs = raw
-        model._last_obs = venv.normalize_obs(raw)  # type: ignore[assignment]
+        model._last_obs = venv.normalize_obs(raw)
         model._last_episode_starts = np.ones(inner.num_envs, dtype=bool)
 
 

@@ -320,7 +320,7 @@ class GraspEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
-        self._reset_rng = self.np_random.bit_generator.state  # a copy (a fresh dict)
+        self._reset_rng = dict(self.np_random.bit_generator.state)  # a copy
         options = dict(options or {})
         unknown = set(options) - {"yaw", "object"}
         if unknown:
