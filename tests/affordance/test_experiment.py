@@ -66,3 +66,15 @@ def test_contactdb_model_without_the_data_is_a_clear_error(fake_stage, monkeypat
 def test_unknown_training_set_is_rejected() -> None:
     with pytest.raises(ValueError, match="builtin, contactdb"):
         Experiment(train_on="ycb")
+
+
+def test_cosine_learning_rate_decays_from_the_peak_to_zero() -> None:
+    from graff.affordance.train import TrainConfig, epoch_lr
+
+    config = TrainConfig(lr=1e-3, lr_schedule="cosine", epochs=10)
+    assert epoch_lr(config, 0) == pytest.approx(1e-3)
+    assert epoch_lr(config, 5) == pytest.approx(5e-4)
+    assert 0 < epoch_lr(config, 9) < 3e-5
+    assert epoch_lr(TrainConfig(lr=1e-3, epochs=10), 9) == 1e-3
+    with pytest.raises(ValueError, match="constant, cosine"):
+        TrainConfig(lr_schedule="step")

@@ -46,6 +46,7 @@ from graff.io import write_json
 logger = logging.getLogger(__name__)
 
 LOSSES = ("dice", "dice+bce")
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,8 @@ class TrainConfig:
         model: the FPN architecture.
         loss: ``"dice"`` (the paper's) or ``"dice+bce"`` (Dice plus binary cross-entropy).
         lr: Adam learning rate.
+        lr_schedule: ``"constant"`` or ``"cosine"`` (per epoch, from ``lr`` down to 0 at
+            the last epoch).
         batch_size: images per step.
         epochs: passes over the training split.
         flip: random horizontal flips of the training images (and masks).
@@ -67,6 +70,7 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: str = "dice"
     lr: float = 1e-4
+    lr_schedule: str = "constant"
     batch_size: int = 8
     epochs: int = 20
     flip: bool = True
@@ -79,6 +83,9 @@ class TrainConfig:
             object.__setattr__(self, "model", ModelConfig(**self.model))
         if self.loss not in LOSSES:
             raise ValueError(f"unknown loss {self.loss!r}; allowed: {', '.join(LOSSES)}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            allowed = ", ".join(LR_SCHEDULES)
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; allowed: {allowed}")
         if self.batch_size < 1 or self.epochs < 1 or self.lr <= 0:
             raise ValueError("batch_size and epochs must be >= 1 and lr > 0")
 
@@ -90,15 +97,17 @@ PRESETS: dict[str, TrainConfig] = {
         model=ModelConfig(encoder="resnet50", image_size=256), lr=1e-4, batch_size=8, epochs=20
     ),
     # Trains from scratch on two shared CPU cores: MobileNet-V2 encoder (a third of
-    # ResNet-18's step time), a slim FPN head, 128-pixel crops, one torch thread.
+    # ResNet-18's step time), an FPN head, 128-pixel crops, one torch thread, the learning
+    # rate decayed to 0 over the run (README: "Stage I on a CPU").
     "cpu": TrainConfig(
         model=ModelConfig(
-            encoder="mobilenet_v2", image_size=128, pyramid_channels=64, segmentation_channels=32
+            encoder="mobilenet_v2", image_size=128, pyramid_channels=128, segmentation_channels=64
         ),
         loss="dice+bce",
         lr=1e-3,
+        lr_schedule="cosine",
         batch_size=8,
-        epochs=10,
+        epochs=30,
         threads=1,
     ),
 }
@@ -156,6 +165,8 @@ def train(
     step = state["epoch"] * -(-len(train_data) // config.batch_size)
     for epoch in range(state["epoch"], config.epochs):
         started = time.perf_counter()
+        for group in optimiser.param_groups:
+            group["lr"] = epoch_lr(config, epoch)
         model.train()
         order = torch.randperm(len(train_data), generator=generator)
         batches = order.split(config.batch_size)
@@ -204,6 +215,13 @@ def train(
     }
     write_json(out / "summary.json", summary)
     return summary
+
+
+def epoch_lr(config: TrainConfig, epoch: int) -> float:
+    """The learning rate of ``epoch`` (0-based) under ``config.lr_schedule``."""
+    if config.lr_schedule == "cosine":
+        return config.lr * 0.5 * (1.0 + float(np.cos(np.pi * epoch / config.epochs)))
+    return config.lr
 
 
 def _batch(
