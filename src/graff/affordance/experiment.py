@@ -24,7 +24,7 @@ from graff import __version__
 from graff.affordance.dataset import expand_objects, render_dataset
 from graff.affordance.evaluate import evaluate, pick_examples, save_figure
 from graff.affordance.train import preset, train
-from graff.io import write_json
+from graff.io import command_line, write_json
 from graff.objects.contactdb import contactdb_names
 
 SEEN_SPLITS = ("instance", "sample")
@@ -141,6 +141,7 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     summary = train(train_dir, out / "run", config, resume=True)
     checkpoint = out / "run" / "best.pt"
     results: dict = {
+        "command": command_line(),
         "graff_version": __version__,
         "experiment": {
             k: str(v) if isinstance(v, Path) else v for k, v in asdict(experiment).items()
