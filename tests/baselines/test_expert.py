@@ -88,9 +88,9 @@ def _episode(env: gym.Env, expert: ScriptedExpert, seed: int, yaw: float, plan=N
 
 
 def test_rehearsal_finds_a_grasp_the_ranking_misses() -> None:
-    # The mug at 300 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
+    # The mug at 250 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
     env = gym.make("graff/Grasp-v0", object="mug")
-    yaw = 300.0
+    yaw = 250.0
     untried, _ = _episode(env, ScriptedExpert(env, ExpertConfig(rehearsals=0)), 4, yaw)
     expert = ScriptedExpert(env)
     rehearsed, _ = _episode(env, expert, 4, yaw)

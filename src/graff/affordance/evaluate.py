@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from graff.affordance.dataset import SplitData, load_split
 from graff.affordance.model import Predictor, iou
+from graff.affordance.storage import SplitData, load_split
 
 
 def score(preds: np.ndarray, data: SplitData) -> dict:

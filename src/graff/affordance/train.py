@@ -30,7 +30,6 @@ import torch
 from tqdm import tqdm
 
 from graff import __version__
-from graff.affordance.dataset import SplitData, load_manifest, load_split
 from graff.affordance.evaluate import score
 from graff.affordance.model import (
     ModelConfig,
@@ -41,6 +40,7 @@ from graff.affordance.model import (
     save_checkpoint,
     to_input,
 )
+from graff.affordance.storage import SplitData, load_manifest, load_split
 from graff.io import write_json
 
 logger = logging.getLogger(__name__)
