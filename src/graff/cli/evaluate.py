@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
 from graff.evaluation import metrics
+
+if TYPE_CHECKING:
+    from graff.evaluation.protocol import EvalConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,8 +28,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("policies", nargs="+", metavar="RUN_OR_POLICY")
     parser.add_argument("--objects", nargs="+", help="objects (default: the run's training set)")
-    parser.add_argument("--episodes", type=int, default=100, help="episodes per object")
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="the paper's noisy sensing/actuation")
     parser.add_argument("--mass-ratios", type=float, nargs="+", help="m/m0 grid (with scales)")
     parser.add_argument("--scale-ratios", type=float, nargs="+", help="s/s0 grid (with masses)")
@@ -39,46 +42,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     register_experiment(subparsers)
 
 
-def add_protocol_options(parser: argparse.ArgumentParser) -> None:
-    """The evaluation protocol's options (``EvalConfig``'s fields other than episodes/seed)."""
+EVAL_FIELDS = (
+    "episodes", "seed", "functional_threshold", "force", "perturb_steps", "stability",
+    "stability_protocol",
+)  # fmt: skip
+"""``EvalConfig`` fields every evaluating command offers as options."""
+
+
+def add_protocol_options(
+    parser: argparse.ArgumentParser, defaults: EvalConfig | None = None
+) -> None:
+    """The evaluation protocol's options, one per :data:`EVAL_FIELDS` field of ``EvalConfig``
+    (``defaults``: the command's own protocol, when it differs from ``EvalConfig()``)."""
     from graff.evaluation.protocol import EvalConfig
 
-    parser.add_argument(
-        "--functional-threshold",
-        type=float,
-        default=EvalConfig.functional_threshold,
-        metavar="M",
-        help="Chamfer distance (m) below which a successful grasp is functional "
-        f"(default: {EvalConfig.functional_threshold})",
-    )
-    parser.add_argument(
-        "--force",
-        type=float,
-        default=EvalConfig.force,
-        help=f"push of the stability test in N (default: {EvalConfig.force})",
-    )
-    parser.add_argument(
-        "--stability-protocol",
-        choices=metrics.STABILITY_PROTOCOLS,
-        default=EvalConfig.stability_protocol,
-        help="frozen: controls held, each push from the end state (the paper's text); "
-        "policy: the policy acts through the six pushes in turn (the authors' code)",
-    )
-    parser.add_argument("--no-stability", action="store_true", help="skip the stability test")
+    add_config_options(
+        parser, EvalConfig, EVAL_FIELDS, defaults=defaults,
+        choices={"stability_protocol": metrics.STABILITY_PROTOCOLS},
+        metavars={"functional_threshold": "M"},
+    )  # fmt: skip
 
 
-def eval_config(args: argparse.Namespace):  # -> EvalConfig (imported lazily)
-    """``EvalConfig`` from ``--episodes``, ``--seed`` and :func:`add_protocol_options`' flags."""
+def eval_config(args: argparse.Namespace, defaults: EvalConfig | None = None) -> EvalConfig:
+    """``defaults`` (``EvalConfig()`` if None) with :func:`add_protocol_options`' options
+    given on the command line."""
     from graff.evaluation.protocol import EvalConfig
 
-    return EvalConfig(
-        episodes=args.episodes,
-        seed=args.seed,
-        force=args.force,
-        functional_threshold=args.functional_threshold,
-        stability=not args.no_stability,
-        stability_protocol=args.stability_protocol,
-    )
+    return replace(defaults or EvalConfig(), **overrides(args, EvalConfig, EVAL_FIELDS))
 
 
 def register_experiment(subparsers: argparse._SubParsersAction) -> None:

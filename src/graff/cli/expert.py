@@ -16,11 +16,22 @@ from typing import TYPE_CHECKING, Any, cast
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
 from graff.cli.evaluate import add_protocol_options
+from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
 
 if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
     from graff.sim.grasp_env import GraspEnv
+
+EXPERT_FIELDS = ("rehearsals",)
+"""``ExpertConfig`` fields ``graff expert run`` offers as options."""
+
+
+def _expert_protocol() -> EvalConfig:
+    from graff.evaluation.protocol import EvalConfig
+
+    return EvalConfig(episodes=10)
+
 
 _DESCRIPTION = (
     "Run the scripted expert (privileged state: object pose and ground-truth affordance "
@@ -52,22 +63,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="OBJECT",
         help="objects: built-in names (mug, mug-3), contactdb:NAME, asset folders or meshes",
     )
-    run.add_argument("--episodes", type=int, default=10, help="episodes per object (default: 10)")
-    run.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     run.add_argument(
         "--mass", type=float, default=None, help="object mass in kg (default: the object's)"
     )
-    add_protocol_options(run)
+    add_protocol_options(run, defaults=_expert_protocol())
     add_task_options(run)
-    run.add_argument(
-        "--rehearsals",
-        type=int,
-        default=ExpertConfig.rehearsals,
-        metavar="N",
-        help="best-ranked grasps the expert may rehearse in a noise-free copy of the scene "
-        f"before each episode; 0 executes the best-ranked one untried (default: "
-        f"{ExpertConfig.rehearsals})",
-    )
+    add_config_options(run, ExpertConfig, EXPERT_FIELDS, metavars={"rehearsals": "N"})
     run.add_argument(
         "--video",
         type=Path,
@@ -94,8 +95,8 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.video_episodes < 1:
         raise ValueError(f"--video-episodes must be >= 1, got {args.video_episodes}")
-    expert = ExpertConfig(rehearsals=args.rehearsals)
-    config = eval_config(args)
+    expert = ExpertConfig(**overrides(args, ExpertConfig, EXPERT_FIELDS))
+    config = eval_config(args, defaults=_expert_protocol())
     options: dict[str, Any] = {} if args.mass is None else {"mass": args.mass}
     options.update(task_options(args))
     result = {

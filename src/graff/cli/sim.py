@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from graff.cli.options import add_config_options, overrides
+
 POLICIES = ("expert", "random", "hold")
 
 
@@ -37,37 +39,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     video.set_defaults(func=_video)
 
 
+TASK_FIELDS = ("action_mode", "physics", "yaw_range_deg")
+"""``EnvConfig`` fields of the task every command that builds envs offers as options."""
+
+
 def add_task_options(parser: argparse.ArgumentParser) -> None:
     """``--action-mode``, ``--physics`` and ``--yaw-range``: the task options of the env
     (unset: the env's defaults, or for a trained policy the options it was trained with)."""
-    from graff.sim.config import ACTION_MODES, PHYSICS
+    from graff.sim.config import ACTION_MODES, PHYSICS, EnvConfig
 
-    parser.add_argument(
-        "--action-mode", choices=ACTION_MODES, default=None, help="delta or absolute targets"
-    )
-    parser.add_argument(
-        "--physics", choices=PHYSICS, default=None, help="solver settings: fast or paper"
-    )
-    parser.add_argument(
-        "--yaw-range",
-        type=float,
-        nargs=2,
-        default=None,
-        metavar=("LOW", "HIGH"),
-        help="reset yaw range in degrees (default: each object's own)",
-    )
+    add_config_options(
+        parser, EnvConfig, TASK_FIELDS, flags={"yaw_range_deg": ("--yaw-range",)},
+        choices={"action_mode": ACTION_MODES, "physics": PHYSICS},
+        metavars={"yaw_range_deg": ("LOW", "HIGH")},
+    )  # fmt: skip
 
 
 def task_options(args: argparse.Namespace) -> dict:
     """The env options given by :func:`add_task_options`' flags (only those set)."""
-    options: dict = {}
-    if args.action_mode is not None:
-        options["action_mode"] = args.action_mode
-    if args.physics is not None:
-        options["physics"] = args.physics
-    if args.yaw_range is not None:
-        options["yaw_range_deg"] = tuple(args.yaw_range)
-    return options
+    from graff.sim.config import EnvConfig
+
+    return overrides(args, EnvConfig, TASK_FIELDS)
 
 
 def _add_env_args(parser: argparse.ArgumentParser) -> None:

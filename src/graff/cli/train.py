@@ -5,9 +5,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
-from graff.policy.config import PRESETS, VARIANTS, TrainConfig
+from graff.policy.config import NETWORKS, PRESETS, VARIANTS, PPOConfig, TrainConfig
 from graff.sim.config import OBS_STREAMS, PRIORS
+
+PPO_FIELDS = (
+    "total_steps", "n_envs", "n_workers", "learning_rate", "ent_coef", "gamma", "gae_lambda",
+    "n_epochs", "vf_coef", "clip_range", "n_steps", "n_minibatches", "max_grad_norm",
+    "checkpoint_every", "normalize_obs", "normalize_reward", "network", "net_width",
+    "torch_threads",
+)  # fmt: skip
+"""``PPOConfig`` fields ``graff train`` offers as ``--ppo-<field>`` options."""
+PPO_FLAGS = {
+    "total_steps": ("--steps", "--ppo-total-steps"),
+    "n_envs": ("--n-envs", "--ppo-n-envs"),
+    "n_workers": ("--n-workers", "--ppo-n-workers"),
+}
+"""Short names kept for the most used ones."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,17 +52,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="streams (default: the preset's; proprio distances = fast state-only)",
     )
     parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
-    parser.add_argument("--steps", type=int, default=None, help="total env steps (preset's)")
-    parser.add_argument("--n-envs", type=int, default=None, help="parallel envs (preset's)")
-    parser.add_argument(
-        "--n-workers",
-        type=int,
-        default=None,
-        help="worker processes the envs share (default: one per core); speed only",
-    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
     add_task_options(parser)
+    ppo = parser.add_argument_group("PPO hyperparameters (unset: the preset's)")
+    add_config_options(
+        ppo, PPOConfig, PPO_FIELDS, prefix="ppo_", flags=PPO_FLAGS,
+        choices={"network": NETWORKS}, defaults="the preset's",
+    )  # fmt: skip
     parser.add_argument("--out", type=Path, help="run directory (new)")
     parser.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -84,17 +96,11 @@ def _train(args: argparse.Namespace) -> int:
 
     progress = not args.no_progress
     if args.resume is not None:
-        model = resume(args.resume, progress=progress, total_steps=args.steps)
+        model = resume(args.resume, progress=progress, total_steps=args.ppo_total_steps)
     else:
         if args.out is None:
             raise ValueError("give --out RUN for a new run, or --resume RUN")
-        overrides = {}
-        if args.steps is not None:
-            overrides["ppo_total_steps"] = args.steps
-        if args.n_envs is not None:
-            overrides["ppo_n_envs"] = args.n_envs
-        if args.n_workers is not None:
-            overrides["ppo_n_workers"] = args.n_workers
+        given = overrides(args, PPOConfig, PPO_FIELDS, prefix="ppo_")
         config = TrainConfig.from_preset(
             args.preset,
             prior=args.prior,
@@ -103,7 +109,7 @@ def _train(args: argparse.Namespace) -> int:
             obs=None if args.obs is None else tuple(args.obs),
             seed=args.seed,
             env={**({"noise": "paper"} if args.noise else {}), **task_options(args)},
-            **overrides,
+            **{f"ppo_{name}": value for name, value in given.items()},
         )
         model = train(config, args.out, progress=progress)
     print(f"policy saved to {model}")

@@ -41,7 +41,18 @@ PolicyFactory = Callable[[gym.Env], Policy]
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """Evaluation protocol settings (the paper's defaults)."""
+    """Evaluation protocol settings (the paper's defaults).
+
+    Attributes:
+        episodes: episodes per object.
+        seed: seed of the first episode (episode k uses seed + k).
+        hold_steps: final steps the object must be held for a success.
+        force: push of the stability test in N.
+        perturb_steps: steps of each of the six pushes.
+        functional_threshold: Chamfer distance (m) below which a successful grasp is
+            functional.
+        stability: run the stability test after each successful grasp.
+    """
 
     episodes: int = 100
     seed: int = 0

@@ -36,7 +36,23 @@ class TrainConfigError(ValueError):
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyperparameters (Stable-Baselines3 names)."""
+    """PPO hyperparameters (Stable-Baselines3 names).
+
+    Attributes:
+        learning_rate: Adam step size.
+        ent_coef: weight of the entropy bonus.
+        gamma: discount factor.
+        gae_lambda: GAE's bias-variance trade-off.
+        n_epochs: passes over each rollout.
+        vf_coef: weight of the value loss.
+        clip_range: PPO's ratio clip.
+        n_envs: parallel envs.
+        n_minibatches: minibatches per epoch (batch = n_envs * n_steps / n_minibatches).
+        max_grad_norm: gradient-norm clip.
+        total_steps: env steps to train for.
+        checkpoint_every: env steps between checkpoints (taken at the next rollout end).
+        device: torch device (``auto``: a GPU if there is one).
+    """
 
     learning_rate: float = 5e-5
     ent_coef: float = 0.001
