@@ -140,7 +140,8 @@ def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
 
 
 def _affordance_train(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.affordance.train import preset, train
+    from graff.affordance.config import preset
+    from graff.affordance.train import train
 
     settings = preset(config.affordance_preset, seed=config.seed, epochs=config.affordance_epochs)
     run = out / "affordance" / "model"

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from graff.affordance.config import ModelConfig
 from graff.affordance.dataset import RenderConfig, render_dataset
-from graff.affordance.model import ModelConfig
 from graff.affordance.train import TrainConfig, train
 
 TINY_RENDER = RenderConfig(image_size=64, render_size=192)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from graff.affordance.config import PRESETS
 from graff.affordance.dataset import SplitData
 from graff.affordance.evaluate import score
 from graff.affordance.model import (
@@ -19,7 +20,7 @@ from graff.affordance.model import (
     load_model,
     save_checkpoint,
 )
-from graff.affordance.train import PRESETS, train
+from graff.affordance.train import train
 
 from .conftest import TINY_MODEL, TINY_TRAIN
 

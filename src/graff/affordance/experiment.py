@@ -16,65 +16,17 @@ Every step resumes: rendering skips finished samples, training continues from ``
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from graff import __version__
+from graff.affordance.config import HELD_OUT_INSTANCES, Experiment, preset
 from graff.affordance.dataset import expand_objects, render_dataset
 from graff.affordance.evaluate import evaluate, pick_examples, save_figure
-from graff.affordance.train import preset, train
+from graff.affordance.train import train
 from graff.io import command_line, write_json
 from graff.objects.contactdb import contactdb_names
-
-SEEN_SPLITS = ("instance", "sample")
-"""Split rules of the seen set (the evaluation sets are all test)."""
-TRAIN_SETS = ("builtin", "contactdb")
-"""What the model trains on: the built-in seen categories or the ContactDB scans."""
-HELD_OUT_INSTANCES = 3
-"""Unseen instances (seeds 1, 2, 3) of each built-in seen category in the instances set."""
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """Sizes of the experiment.
-
-    Attributes:
-        preset: training preset (``cpu`` or ``paper``).
-        train_on: ``"builtin"`` (the seen categories) or ``"contactdb"`` (the real scans,
-            split 80:10:10 by view as the paper splits its 16 objects).
-        epochs: training epochs (None: the preset's).
-        per_object: training-set samples per object (spread over its instances).
-        instances: instances (seeds) of each seen category.
-        split: split rule of the built-in seen set, ``"instance"`` or ``"sample"``.
-        eval_per_object: samples per object of the evaluation sets.
-        eval_instances: instances of each novel category.
-        workers: render processes.
-        seed: seed of the rendered views.
-        contactdb_root: ContactDB folder (default: found as :mod:`graff.objects.contactdb`
-            finds it); without one the ContactDB set is skipped (and ``train_on="contactdb"``
-            is an error).
-    """
-
-    preset: str = "cpu"
-    train_on: str = "builtin"
-    epochs: int | None = None
-    per_object: int = 80
-    instances: int = 1
-    split: str = "sample"
-    eval_per_object: int = 20
-    eval_instances: int = 10
-    workers: int = 2
-    seed: int = 0
-    contactdb_root: str | Path | None = None
-
-    def __post_init__(self) -> None:
-        if self.split not in SEEN_SPLITS:
-            raise ValueError(f"unknown split {self.split!r}; allowed: {', '.join(SEEN_SPLITS)}")
-        if self.train_on not in TRAIN_SETS:
-            raise ValueError(
-                f"unknown training set {self.train_on!r}; allowed: {', '.join(TRAIN_SETS)}"
-            )
 
 
 def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | Path) -> dict:

@@ -9,7 +9,7 @@ checkpoint so a checkpoint rebuilds its own network), and :func:`dice_loss` and
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -21,39 +21,12 @@ import segmentation_models_pytorch as smp
 import torch
 from torch import nn
 
+from graff.affordance.config import ModelConfig
 from graff.io import atomic_write
 
 CHECKPOINT_FORMAT = "graff-affordance-checkpoint"
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Architecture of the FPN.
-
-    Attributes:
-        encoder: segmentation-models-pytorch encoder name (``resnet50``, ``resnet18``, or a
-            timm encoder as ``tu-NAME``).
-        encoder_weights: ``"imagenet"`` (downloaded by smp; needs network access) or None.
-        image_size: side of the square input (a multiple of 32).
-        pyramid_channels: FPN pyramid width.
-        segmentation_channels: width of the FPN segmentation head (a multiple of 32).
-    """
-
-    encoder: str = "resnet50"
-    encoder_weights: str | None = None
-    image_size: int = 256
-    pyramid_channels: int = 256
-    segmentation_channels: int = 128
-
-    def __post_init__(self) -> None:
-        if self.image_size % 32:
-            raise ValueError(f"image_size must be a multiple of 32, got {self.image_size}")
-        if self.segmentation_channels % 32:  # the FPN head normalises in groups of 32
-            raise ValueError(
-                f"segmentation_channels must be a multiple of 32, got {self.segmentation_channels}"
-            )
 
 
 def build_model(config: ModelConfig) -> nn.Module:

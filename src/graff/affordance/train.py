@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,9 +30,9 @@ import torch
 from tqdm import tqdm
 
 from graff import __version__
+from graff.affordance.config import TrainConfig
 from graff.affordance.evaluate import score
 from graff.affordance.model import (
-    ModelConfig,
     build_model,
     dice_loss,
     load_checkpoint,
@@ -44,81 +44,6 @@ from graff.affordance.storage import SplitData, load_manifest, load_split
 from graff.io import write_json
 
 logger = logging.getLogger(__name__)
-
-LOSSES = ("dice", "dice+bce")
-LR_SCHEDULES = ("constant", "cosine")
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Everything a training run depends on.
-
-    Attributes:
-        model: the FPN architecture.
-        loss: ``"dice"`` (the paper's) or ``"dice+bce"`` (Dice plus binary cross-entropy).
-        lr: Adam learning rate.
-        lr_schedule: ``"constant"`` or ``"cosine"`` (per epoch, from ``lr`` down to 0 at
-            the last epoch).
-        batch_size: images per step.
-        epochs: passes over the training split.
-        flip: random horizontal flips of the training images (and masks).
-        seed: seeds the initial weights, the data order and the flips.
-        threads: torch CPU threads.
-        threshold: probability above which a pixel counts as affordance (validation).
-    """
-
-    model: ModelConfig = field(default_factory=ModelConfig)
-    loss: str = "dice"
-    lr: float = 1e-4
-    lr_schedule: str = "constant"
-    batch_size: int = 8
-    epochs: int = 20
-    flip: bool = True
-    seed: int = 0
-    threads: int = 2
-    threshold: float = 0.5
-
-    def __post_init__(self) -> None:
-        if isinstance(self.model, dict):
-            object.__setattr__(self, "model", ModelConfig(**self.model))
-        if self.loss not in LOSSES:
-            raise ValueError(f"unknown loss {self.loss!r}; allowed: {', '.join(LOSSES)}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            allowed = ", ".join(LR_SCHEDULES)
-            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; allowed: {allowed}")
-        if self.batch_size < 1 or self.epochs < 1 or self.lr <= 0:
-            raise ValueError("batch_size and epochs must be >= 1 and lr > 0")
-
-
-PRESETS: dict[str, TrainConfig] = {
-    # GRAFF's Stage I: FPN-ResNet-50, Dice loss, Adam 1e-4, batch 8, 20 epochs. ImageNet
-    # weights need a download: enable them with encoder_weights="imagenet" (--imagenet).
-    "paper": TrainConfig(
-        model=ModelConfig(encoder="resnet50", image_size=256), lr=1e-4, batch_size=8, epochs=20
-    ),
-    # Trains from scratch on two shared CPU cores: MobileNet-V2 encoder (a third of
-    # ResNet-18's step time), an FPN head, 128-pixel crops, one torch thread, the learning
-    # rate decayed to 0 over the run (README: "Stage I on a CPU").
-    "cpu": TrainConfig(
-        model=ModelConfig(
-            encoder="mobilenet_v2", image_size=128, pyramid_channels=128, segmentation_channels=64
-        ),
-        loss="dice+bce",
-        lr=1e-3,
-        lr_schedule="cosine",
-        batch_size=8,
-        epochs=30,
-        threads=1,
-    ),
-}
-"""Named configurations (``--preset``)."""
-
-
-def preset(name: str, **overrides) -> TrainConfig:
-    """A preset with some fields replaced (``None`` values are ignored)."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; allowed: {', '.join(PRESETS)}")
-    return replace(PRESETS[name], **{k: v for k, v in overrides.items() if v is not None})
 
 
 def train(

@@ -6,7 +6,24 @@ import argparse
 import json
 from pathlib import Path
 
+from graff.affordance.config import (
+    LOSSES,
+    LR_SCHEDULES,
+    SEEN_SPLITS,
+    TRAIN_SETS,
+    Experiment,
+    TrainConfig,
+)
 from graff.cli.objects import add_contactdb_option
+from graff.cli.options import add_config_options, overrides
+
+TRAIN_FIELDS = ("epochs", "seed", "threads", "lr", "lr_schedule", "batch_size", "loss")
+"""Stage I ``TrainConfig`` fields ``graff affordance train`` offers as options."""
+EXPERIMENT_FIELDS = (
+    "train_on", "epochs", "per_object", "instances", "split", "eval_per_object",
+    "eval_instances", "workers", "seed",
+)  # fmt: skip
+"""``Experiment`` fields ``graff affordance reproduce`` offers as options."""
 
 _OBJECTS_HELP = (
     "objects: built-in names (mug; mug-3 for one seed), contactdb:NAME, asset folders or mesh "
@@ -71,9 +88,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="cpu",
         help="cpu: MobileNet-V2 from scratch, 128 px; paper: ResNet-50, 256 px",
     )
-    train.add_argument("--epochs", type=int, help="override the preset's epochs")
-    train.add_argument("--seed", type=int, help="override the preset's seed")
-    train.add_argument("--threads", type=int, help="torch CPU threads")
+    add_config_options(train, TrainConfig, TRAIN_FIELDS, defaults="the preset's",
+                       choices={"loss": LOSSES, "lr_schedule": LR_SCHEDULES})  # fmt: skip
     train.add_argument(
         "--imagenet",
         action="store_true",
@@ -120,12 +136,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "command to continue).",
     )
     reproduce.add_argument(
-        "--train-on",
-        choices=("builtin", "contactdb"),
-        default="builtin",
-        help="train on the built-in seen categories or on the ContactDB scans (default: builtin)",
-    )
-    reproduce.add_argument(
         "--preset", choices=("cpu", "paper"), default="cpu", help="training preset (cpu)"
     )
     reproduce.add_argument(
@@ -142,19 +152,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="results file (results/affordance_<preset>.json, "
         "results/affordance_contactdb_<preset>.json with --train-on contactdb)",
     )
-    reproduce.add_argument("--workers", type=int, default=2, help="render processes (2)")
-    # Defaults (None here) are graff.affordance.experiment.Experiment's.
-    reproduce.add_argument("--epochs", type=int, help="training epochs (the preset's)")
-    reproduce.add_argument(
-        "--per-object", type=int, metavar="K", help="seen samples per category (80)"
-    )
-    reproduce.add_argument("--instances", type=int, help="instances of each seen category (1)")
-    reproduce.add_argument(
-        "--split",
-        choices=("instance", "sample"),
-        help="seen train/val/test by sample (new views of the training objects; with "
-        "--instances 1, the paper's protocol; the default) or by instance (held-out shapes)",
-    )
+    add_config_options(
+        reproduce, Experiment, EXPERIMENT_FIELDS, flags={"per_object": ("--per-object",)},
+        choices={"train_on": TRAIN_SETS, "split": SEEN_SPLITS},
+    )  # fmt: skip
     add_contactdb_option(reproduce)
     reproduce.set_defaults(func=_reproduce)
 
@@ -180,9 +181,10 @@ def _render(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from graff.affordance.train import preset, train
+    from graff.affordance.config import preset
+    from graff.affordance.train import train
 
-    config = preset(args.preset, epochs=args.epochs, seed=args.seed, threads=args.threads)
+    config = preset(args.preset, **overrides(args, TrainConfig, TRAIN_FIELDS))
     if args.imagenet:
         config = replace(config, model=replace(config.model, encoder_weights="imagenet"))
     summary = train(args.data, args.out, config, resume=args.resume)
@@ -230,23 +232,14 @@ def _predict(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from graff.affordance.experiment import Experiment, reproduce
+    from graff.affordance.experiment import reproduce
 
-    stem = "affordance" if args.train_on == "builtin" else "affordance_contactdb"
+    given = overrides(args, Experiment, EXPERIMENT_FIELDS)
+    stem = "affordance_contactdb" if given.get("train_on") == "contactdb" else "affordance"
     out = args.out or Path("runs") / f"{stem}_{args.preset}"
     results_path = args.results or Path("results") / f"{stem}_{args.preset}.json"
     results = reproduce(
-        Experiment(
-            preset=args.preset,
-            train_on=args.train_on,
-            workers=args.workers,
-            contactdb_root=args.contactdb_root,
-            **{
-                key: value
-                for key in ("epochs", "per_object", "instances", "split")
-                if (value := getattr(args, key)) is not None
-            },
-        ),
+        Experiment(preset=args.preset, contactdb_root=args.contactdb_root, **given),
         out,
         results_path,
     )
