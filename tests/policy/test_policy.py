@@ -251,6 +251,10 @@ def test_exported_policy_evaluates_like_its_run(smoke_run, tmp_path, capsys):
     assert main(["evaluate", str(out), *args]) == 0
     from_export = json.loads(capsys.readouterr().out)
     assert from_run["per_object"] == from_export["per_object"]
+    # It carries the objects it was trained on, and meets those rather than the library's.
+    assert (out / "objects" / "mug" / "object.json").is_file()
+    assert TrainedPolicy(out).env_options["object"] == [str(out / "objects" / "mug")]
+    assert TrainedPolicy(smoke_run).env_options["object"] == ["mug"]  # a run uses the library's
 
 
 def _parameters(model_path: Path) -> dict[str, torch.Tensor]:

@@ -51,8 +51,22 @@ class TrainedPolicy:
 
     @property
     def env_options(self) -> dict[str, Any]:
-        """The environment options the policy was trained with."""
-        return dict(self.config.get("env_options", {}))
+        """The environment options the policy was trained with. A policy folder may carry
+        the objects it was trained on (``objects/NAME``, as ``graff objects export`` writes
+        them); those take the place of the library's objects of the same name, so the
+        policy meets the objects it learned on even after the library changes."""
+        options = dict(self.config.get("env_options", {}))
+        from graff.policy.export import SHIPPED_OBJECTS
+
+        shipped = self.run / SHIPPED_OBJECTS
+        if "object" in options and shipped.is_dir():
+            names = options["object"]
+            names = [names] if isinstance(names, str) else list(names)
+            options["object"] = [
+                str(shipped / name) if (shipped / name / "object.json").is_file() else name
+                for name in names
+            ]
+        return options
 
     def check_compatible(self, observation_space: gym.spaces.Dict) -> None:
         """Raise :class:`PolicyMismatchError` unless the env's observations fit the policy."""

@@ -20,6 +20,9 @@ from typing import Any
 
 from graff.io import atomic_write, read_json, write_json
 
+SHIPPED_OBJECTS = "objects"
+"""Folder of an exported policy that holds the objects it was trained on."""
+
 
 def export_policy(
     run: str | Path,
@@ -54,6 +57,7 @@ def export_policy(
         training = read_json(run / "training.json")
     if evaluation is not None:
         write_json(out / "evaluation.json", read_json(evaluation, "evaluation results"))
+    _ship_objects(config.get("env_options", {}), out / SHIPPED_OBJECTS)
     write_json(
         out / "policy.json",
         {
@@ -67,3 +71,20 @@ def export_policy(
         },
     )
     return out
+
+
+def _ship_objects(env_options: dict[str, Any], folder: Path) -> None:
+    """Save the built-in objects the policy was trained on beside it (``objects/NAME``), so
+    it meets the same objects when the library's generators change."""
+    from graff.objects.builtin import UnknownCategoryError, builtin_names, make_builtin
+
+    names = env_options.get("object", [])
+    for name in [names] if isinstance(names, str) else names:
+        category, _, seed = str(name).partition("-")
+        if category not in builtin_names():
+            continue
+        try:
+            asset = make_builtin(category, int(seed) if seed else 0)
+        except (UnknownCategoryError, ValueError):
+            continue
+        asset.save(folder / str(name))
