@@ -32,7 +32,11 @@ def reach(asset) -> float:
 
 def test_true_masks_back_project_onto_the_affordance_region(tiny_data, block_folder):
     manifest = load_manifest(tiny_data)
+    checked = 0
     for record in manifest["samples"]:
+        if record["affordance_pixels"] == 0:  # the region is hidden in this view
+            continue
+        checked += 1
         asset = resolve_object(record["instance"])
         position = np.asarray(record["object_position"])
         rotation = np.asarray(record["object_rotation"])
@@ -47,6 +51,7 @@ def test_true_masks_back_project_onto_the_affordance_region(tiny_data, block_fol
         world = local @ rotation.T + position
         assert local.shape == (64, 3)
         assert surface_distance(region, world).max() < 0.005, record["id"]
+    assert checked >= len(manifest["samples"]) // 2
 
 
 def test_points_off_the_object_are_dropped():

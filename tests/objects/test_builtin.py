@@ -131,7 +131,10 @@ def test_affordance_region_is_on_the_functional_part(category: str, seed: int) -
     asset = built(category, seed)
     region = asset.affordance_mask
     assert region.sum() >= 50
-    assert asset.functional[region].mean() > 0.8
+    # Where people's hands spill onto the parts next to it (ContactDB's door knob and stapler
+    # maps do: bleed 1), the region reaches beyond the functional part, but not mostly.
+    spills = CATEGORIES[category].grasp.bleed >= 1.0
+    assert asset.functional[region].mean() > (0.5 if spills else 0.8)
 
 
 def _rest(asset: ObjectAsset, steps: int) -> dict[str, float]:
