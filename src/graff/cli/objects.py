@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from graff.io import write_json
-from graff.objects.compare import compare_with_paper
+from graff.objects.compare import compare_with_paper, format_row
 from graff.objects.mesh_import import DEFAULT_SIZE, import_mesh
 from graff.objects.registry import list_objects, resolve_object
 
@@ -127,11 +127,8 @@ def _compare(args: argparse.Namespace) -> int:
     rows = compare_with_paper(args.contactdb_root)
     print(f"{'category':12s} {'paper cm':>18s} {'typical cm':>18s} {'cov':>5s} {'contactdb':>9s}")
     for name, row in rows.items():
-        real = row.get("contactdb_coverage")
-        paper = " x ".join(f"{e:.1f}" for e in row["paper_extents_cm"] or ()) or "-"
-        typical = " x ".join(f"{e:.1f}" for e in row["typical_extents_cm"])
-        shown = "-" if real is None else f"{real:.2f}"
-        print(f"{name:12s} {paper:>18s} {typical:>18s} {row['coverage']:5.2f} {shown:>9s}")
+        paper, typical, coverage, real = format_row(row)
+        print(f"{name:12s} {paper:>18s} {typical:>18s} {coverage:>5s} {real:>9s}")
     if args.out:
         command = "graff objects compare --out " + str(args.out)
         write_json(args.out, {"command": command, "per_category": rows})

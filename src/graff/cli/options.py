@@ -43,7 +43,7 @@ def add_config_options(
     ``cls``, or a phrase such as ``"the preset's"``) is what ``--help`` shows as each
     default, the class defaults otherwise.
     """
-    hints = _hints(cls)
+    hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
     for name in names:
@@ -129,10 +129,6 @@ def _first_sentence(text: str) -> str:
     text = re.sub(r":\w+:`~?([^`]+)`", r"\1", " ".join(text.split()))
     text = text.replace("``", "").replace('"', "")
     return text.split(". ")[0].rstrip(".")
-
-
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
 
 
 def _unwrap_optional(kind: Any) -> Any:

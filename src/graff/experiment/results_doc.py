@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from graff.io import atomic_write
+from graff.objects.compare import format_row
 
 HEADER = (
     "# Measured results\n\n"
@@ -54,11 +55,7 @@ def _per_category_table(result: dict[str, Any]) -> list[str]:
         "|---|---|---|---|---|",
     ]
     for name, row in result["per_category"].items():
-        paper = " x ".join(f"{e:.1f}" for e in row.get("paper_extents_cm") or ()) or "-"
-        typical = " x ".join(f"{e:.1f}" for e in row["typical_extents_cm"])
-        real = row.get("contactdb_coverage")
-        shown = "-" if real is None else f"{real:.2f}"
-        lines.append(f"| {name} | {paper} | {typical} | {row['coverage']:.2f} | {shown} |")
+        lines.append(f"| {name} | " + " | ".join(format_row(row)) + " |")
     return lines
 
 

@@ -37,5 +37,14 @@ def compare_with_paper(contactdb_root: str | Path | None = None) -> dict[str, di
     return rows
 
 
+def format_row(row: dict) -> tuple[str, str, str, str]:
+    """A :func:`compare_with_paper` row as text: paper extents, typical extents, coverage and
+    ContactDB coverage ("-" where missing)."""
+    paper = " x ".join(f"{e:.1f}" for e in row.get("paper_extents_cm") or ()) or "-"
+    typical = " x ".join(f"{e:.1f}" for e in row["typical_extents_cm"])
+    real = row.get("contactdb_coverage")
+    return paper, typical, f"{row['coverage']:.2f}", "-" if real is None else f"{real:.2f}"
+
+
 def _cm(extents: np.ndarray) -> list[float]:
     return [round(100 * float(e), 1) for e in extents]

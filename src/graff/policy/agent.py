@@ -52,9 +52,9 @@ class TrainedPolicy:
     @property
     def env_options(self) -> dict[str, Any]:
         """The environment options the policy was trained with. A policy folder may carry
-        the objects it was trained on (``objects/NAME``, as ``graff objects export`` writes
-        them); those take the place of the library's objects of the same name, so the
-        policy meets the objects it learned on even after the library changes."""
+        the objects it was trained on (``objects/NAME``, as ``graff export`` writes them);
+        those take the place of the library's objects of the same name, so the policy meets
+        the objects it learned on even after the library changes."""
         options = dict(self.config.get("env_options", {}))
         from graff.policy.export import SHIPPED_OBJECTS
 

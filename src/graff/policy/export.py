@@ -76,15 +76,10 @@ def export_policy(
 def _ship_objects(env_options: dict[str, Any], folder: Path) -> None:
     """Save the built-in objects the policy was trained on beside it (``objects/NAME``), so
     it meets the same objects when the library's generators change."""
-    from graff.objects.builtin import UnknownCategoryError, builtin_names, make_builtin
+    from graff.objects.registry import resolve_object
 
     names = env_options.get("object", [])
     for name in [names] if isinstance(names, str) else names:
-        category, _, seed = str(name).partition("-")
-        if category not in builtin_names():
-            continue
-        try:
-            asset = make_builtin(category, int(seed) if seed else 0)
-        except (UnknownCategoryError, ValueError):
-            continue
-        asset.save(folder / str(name))
+        asset = resolve_object(name) if isinstance(name, str) else None
+        if asset is not None and asset.source == "builtin":
+            asset.save(folder / name)
