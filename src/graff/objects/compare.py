@@ -6,14 +6,15 @@ from pathlib import Path
 
 import numpy as np
 
-from graff.objects.asset import rest_extents
+from graff.objects.asset import ObjectAsset, rest_extents
 from graff.objects.builtin import CATEGORIES, PAPER_EXTENTS_CM, make_builtin
 from graff.objects.contactdb import contactdb_names, default_contactdb_root, load_contactdb
 
 
 def compare_with_paper(contactdb_root: str | Path | None = None) -> dict[str, dict]:
     """Per built-in category: the paper's extents (cm, None for novel categories), the
-    typical instance's and seed 0's extents at rest, seed 0's contact coverage and, where
+    typical instance's and seed 0's extents at rest, seed 0's contact coverage and the plan
+    distance from its centre of mass to its affordance centroid and, where
     the ContactDB folder has the category, the real object's extents and coverage."""
     root = Path(contactdb_root) if contactdb_root else default_contactdb_root()
     real = set(contactdb_names(root)) if root is not None and root.is_dir() else set()
@@ -27,6 +28,7 @@ def compare_with_paper(contactdb_root: str | Path | None = None) -> dict[str, di
             "typical_extents_cm": _cm(rest_extents(typical)),
             "seed0_extents_cm": _cm(asset.rest_extents),
             "coverage": round(asset.coverage, 3),
+            "affordance_offset_cm": round(100 * _affordance_offset(asset), 1),
             "contactdb_coverage": None,
         }
         if name in real:
@@ -44,6 +46,18 @@ def format_row(row: dict) -> tuple[str, str, str, str]:
     typical = " x ".join(f"{e:.1f}" for e in row["typical_extents_cm"])
     real = row.get("contactdb_coverage")
     return paper, typical, f"{row['coverage']:.2f}", "-" if real is None else f"{real:.2f}"
+
+
+def _affordance_offset(asset: ObjectAsset) -> float:
+    """Distance (m), in plan, from the centre of mass to the affordance region's centroid:
+    the lever arm of a grasp on the region (0 without a region)."""
+    points = asset.affordance_points
+    if not len(points):
+        return 0.0
+    volumes = np.array([piece.volume for piece in asset.pieces])
+    centres = np.array([piece.center_mass for piece in asset.pieces])
+    com = volumes @ centres / volumes.sum()
+    return float(np.linalg.norm((points.mean(axis=0) - com)[:2]))
 
 
 def _cm(extents: np.ndarray) -> list[float]:
