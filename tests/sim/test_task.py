@@ -109,6 +109,49 @@ def test_physics_settings_reach_the_model(block):
     assert PHYSICS_SETTINGS["fast"].noslip_iterations == 0
 
 
+def _support_contacts(physics: str) -> tuple[int, set[str], float]:
+    """Contacts between the object and the table after the mug settles, the object geoms
+    they use, and the object's height."""
+    env = gym.make("graff/Grasp-v0", object="mug", physics=physics)
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.zeros(30, dtype=np.float32))
+    model, data = env.unwrapped.model, env.unwrapped.data
+    table = model.geom("table_top").id
+    pairs = [(c.geom1, c.geom2) for c in data.contact[: data.ncon]]
+    on_table = [g2 if g1 == table else g1 for g1, g2 in pairs if table in (g1, g2)]
+    height = float(data.body("object").xpos[2])
+    env.close()
+    return len(on_table), {model.geom(g).name for g in on_table}, height
+
+
+def test_fast_physics_rests_the_object_on_its_hull_at_the_same_height():
+    fast_contacts, fast_geoms, fast_height = _support_contacts("fast")
+    paper_contacts, paper_geoms, paper_height = _support_contacts("paper")
+    assert fast_geoms == {"object_support"}
+    assert all(name.startswith("object_collision_") for name in paper_geoms)
+    assert 3 <= fast_contacts < paper_contacts / 4
+    assert fast_height == pytest.approx(paper_height, abs=1e-3)
+
+
+def test_the_hand_touches_the_pieces_not_the_support_hull(block):
+    env = gym.make("graff/Grasp-v0", object=block)
+    model = env.unwrapped.model
+    support = model.geom("object_support")
+    palm = next(
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == model.body("palm").id and model.geom_contype[g]
+    )
+    assert not (
+        support.contype & model.geom_conaffinity[palm]
+        or model.geom_contype[palm] & support.conaffinity
+    )
+    piece = model.geom("object_collision_0")
+    assert model.geom_contype[palm] & piece.conaffinity
+    env.close()
+
+
 @pytest.mark.parametrize("name", builtin_names())
 def test_builtin_yaw_range_turns_the_affordance_region_to_the_hand(name):
     asset = make_builtin(name)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import trimesh
 
 from graff.objects.asset import ObjectAsset
 
@@ -179,8 +180,17 @@ def add_table(spec: mujoco.MjSpec) -> mujoco.MjsGeom:
     )
 
 
+HAND_ONLY_BITS = {"contype": 0, "conaffinity": 1}
+SUPPORT_ONLY_BITS = {"contype": 0, "conaffinity": 2}
+SUPPORT_BITS = {"contype": 2, "conaffinity": 1}
+
+
 def add_object(
-    spec: mujoco.MjSpec, asset: ObjectAsset, mass: float, scale: float
+    spec: mujoco.MjSpec,
+    asset: ObjectAsset,
+    mass: float,
+    scale: float,
+    support_contact: str = "pieces",
 ) -> mujoco.MjsBody:
     """A free body with the asset's convex pieces (collision) and visual mesh.
 
@@ -205,6 +215,25 @@ def add_object(
             condim=4,
             group=3,
             rgba=[0.8, 0.3, 0.3, 0.4],
+            **(HAND_ONLY_BITS if support_contact == "hull" else {}),
+        )
+    if support_contact == "hull":
+        hull = trimesh.util.concatenate(
+            [trimesh.Trimesh(p.vertices, p.faces, process=False) for p in asset.pieces]
+        ).convex_hull
+        mesh = spec.add_mesh(name="object_support_hull", scale=[1.0, 1.0, 1.0])
+        mesh.uservert = (np.asarray(hull.vertices) * scale).ravel().tolist()
+        mesh.userface = np.asarray(hull.faces).ravel().tolist()
+        body.add_geom(
+            name="object_support",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=mesh.name,
+            density=0.0,
+            friction=[1.0, 0.005, 0.0001],
+            condim=4,
+            group=3,
+            rgba=[0.3, 0.3, 0.8, 0.3],
+            **SUPPORT_ONLY_BITS,
         )
     rgba = asset.metadata.get("rgba", [0.75, 0.72, 0.68, 1.0])
     faces = np.asarray(asset.visual.faces)
@@ -317,6 +346,10 @@ class PhysicsSettings:
     impratio: float
     iterations: int
     noslip_iterations: int
+    support_contact: str = "pieces"
+    """How the object touches the table and floor: ``pieces``, every convex piece; ``hull``,
+    one convex hull of the object (the same contact set on a flat support: a rigid body
+    rests on a plane at its hull), with the pieces kept for the hand."""
 
 
 PHYSICS_SETTINGS: dict[str, PhysicsSettings] = {
@@ -327,7 +360,11 @@ PHYSICS_SETTINGS: dict[str, PhysicsSettings] = {
     # Elliptic cones with a high impedance ratio resist slip in the main solver, so the
     # costly noslip pass can go (MuJoCo Warp has none either).
     "fast": PhysicsSettings(
-        cone=mujoco.mjtCone.mjCONE_ELLIPTIC, impratio=10.0, iterations=20, noslip_iterations=0
+        cone=mujoco.mjtCone.mjCONE_ELLIPTIC,
+        impratio=10.0,
+        iterations=20,
+        noslip_iterations=0,
+        support_contact="hull",
     ),
 }
 
@@ -358,9 +395,11 @@ def build_grasp_spec(
     # Implicit integration of the servos' velocity feedback keeps stiff position control stable.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     configure_physics(spec, physics)
-    add_floor(spec)
-    add_table(spec)
-    add_object(spec, asset, mass=mass, scale=scale)
+    support = PHYSICS_SETTINGS[physics].support_contact
+    for geom in (add_floor(spec), add_table(spec)):
+        if support == "hull":
+            geom.contype, geom.conaffinity = SUPPORT_BITS["contype"], SUPPORT_BITS["conaffinity"]
+    add_object(spec, asset, mass=mass, scale=scale, support_contact=support)
     add_cameras(spec)
     configure_rendering(spec, render or RenderSettings())
     return spec
