@@ -71,3 +71,56 @@ def test_graff_train_ppo_options_reach_the_run_config(tmp_path) -> None:
     ppo = json.loads((run / "config.json").read_text())["train"]["ppo"]
     assert ppo["learning_rate"] == 0.001 and ppo["n_epochs"] == 1 and ppo["total_steps"] == 128
     assert ppo["n_steps"] == 64  # the preset's
+
+
+def test_graff_sim_info_builds_the_env_its_options_describe(capsys) -> None:
+    import json
+
+    argv = ["sim", "info", "--object", "hammer", "--obs", "proprio", "--physics", "paper"]
+    assert main(argv) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["config"]["object"] == ["hammer"] and info["config"]["obs"] == ["proprio"]
+    assert info["config"]["physics"] == "paper" and info["config"]["prior"] == "graff"
+    assert list(info["observation_space"]) == ["proprio"]
+
+
+def test_graff_dapg_options_come_from_its_configs() -> None:
+    from graff.baselines.dapg_config import BCConfig, DAPGConfig
+    from graff.cli import build_parser
+    from graff.cli.dapg import BC_FIELDS, DAPG_FIELDS
+
+    argv = ["dapg", "train", "--demos", "d.h5", "--object", "mug", "--out", "r"]
+    args = build_parser().parse_args([*argv, "--bc-epochs", "3", "--lambda1", "0.5"])
+    assert BCConfig(**overrides(args, BCConfig, BC_FIELDS, prefix="bc_")).epochs == 3
+    dapg = DAPGConfig(**overrides(args, DAPGConfig, DAPG_FIELDS))
+    assert dapg.lambda1 == 0.5 and dapg.lambda0 == DAPGConfig().lambda0
+
+
+def test_a_documented_default_is_not_restated() -> None:
+    @dataclass(frozen=True)
+    class Sized:
+        size: int | None = None
+        """Items per batch (default: the learner's)."""
+
+    parser = argparse.ArgumentParser()
+    add_config_options(parser, Sized, ["size"])
+    text = " ".join(parser.format_help().split())
+    assert "(default: the learner's)" in text and "(default: None)" not in text
+
+
+def test_function_parameters_become_options_with_their_defaults_and_docs() -> None:
+    def record(objects: list[str], count: int = 3, names: list[str] | None = None) -> None:
+        """Record.
+
+        Args:
+            objects: what to record.
+            count: how many per object.
+            names: labels.
+        """
+
+    parser = argparse.ArgumentParser()
+    add_config_options(parser, record, ["count", "names"])
+    text = " ".join(parser.format_help().split())
+    assert "how many per object (default: 3)" in text
+    args = parser.parse_args(["--names", "a", "b"])
+    assert overrides(args, record, ["count", "names"]) == {"names": ("a", "b")}

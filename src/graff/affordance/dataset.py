@@ -119,9 +119,23 @@ def render_dataset(
 
     A built-in category named without a seed (``"mug"``) is rendered as ``instances``
     instances (seeds 0 .. instances-1, samples spread over them round-robin); any other
-    name (``"mug-3"``, ``"contactdb:mug"``, a path) is one instance. ``split`` is one of
-    :data:`SPLIT_RULES` (see the module docstring). ``render`` overrides ``image_size``.
-    Rerunning with the same arguments resumes an interrupted run.
+    name (``"mug-3"``, ``"contactdb:mug"``, a path) is one instance. ``render`` overrides
+    ``image_size``. Rerunning with the same arguments resumes an interrupted run.
+
+    Args:
+        objects: object names (see :func:`expand_objects` for the groups).
+        out_dir: the dataset folder.
+        n_per_object: samples per named object, spread over its instances.
+        seed: seed of the random views.
+        image_size: side of the square crops in pixels.
+        workers: render processes.
+        instances: instances (seeds 0 to I-1) of each built-in category named without a seed.
+        split: train/val/test 80:10:10 by ``instance`` or by ``sample``, or everything in
+            ``test`` (evaluation sets); one of :data:`SPLIT_RULES`.
+        contactdb_root: the ContactDB folder (default: ``../shared/contactdb`` or
+            ``GRAFF_CONTACTDB``).
+        render: camera and image settings.
+        progress: show a progress bar.
     """
     if not objects:
         raise ValueError("render_dataset: no objects given")

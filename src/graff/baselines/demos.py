@@ -332,7 +332,7 @@ def record_demos(
         obs: observation streams to record.
         prior: the env's prior (sets the ``distances`` stream and the reward).
         env: further ``gym.make`` options, e.g. ``{"noise": "paper"}``.
-        max_attempts: attempts per object at most.
+        max_attempts: attempts per object at most (default: 4 x ``per_object``).
         action_noise: std of the Gaussian noise added to the executed actions (noisy
             recording, see the module docstring); 0 records the expert as it acts.
 

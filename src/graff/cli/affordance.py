@@ -25,6 +25,9 @@ EXPERIMENT_FIELDS = (
 )  # fmt: skip
 """``Experiment`` fields ``graff affordance reproduce`` offers as options."""
 
+RENDER_OPTIONS = ("n_per_object", "instances", "seed", "workers", "image_size", "split")
+"""Parameters of :func:`graff.affordance.dataset.render_dataset` offered as options."""
+
 _OBJECTS_HELP = (
     "objects: built-in names (mug; mug-3 for one seed), contactdb:NAME, asset folders or mesh "
     "files, or the groups 'seen', 'novel' (built-in categories) and 'contactdb' (all found)"
@@ -48,29 +51,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     render.add_argument("--objects", nargs="+", required=True, help=_OBJECTS_HELP)
     render.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder")
-    render.add_argument(
-        "--per-object",
-        type=int,
-        default=200,
-        metavar="K",
-        help="samples per named object, spread over its instances (200)",
-    )
-    render.add_argument(
-        "--instances",
-        type=int,
-        default=10,
-        help="instances (seeds 0..I-1) of each built-in category (10)",
-    )
-    render.add_argument("--seed", type=int, default=0, help="seed of the random views (0)")
-    render.add_argument("--workers", type=int, default=1, help="render processes (1)")
-    render.add_argument("--image-size", type=int, default=128, help="crop side in pixels (128)")
-    render.add_argument(
-        "--split",
-        choices=("instance", "sample", "test"),
-        default="instance",
-        help="train/val/test 80:10:10 by instance (default) or by sample, "
-        "or everything in test (evaluation sets)",
-    )
+    from graff.affordance.dataset import SPLIT_RULES, render_dataset
+
+    add_config_options(
+        render, render_dataset, RENDER_OPTIONS, flags={"n_per_object": ("--per-object",)},
+        choices={"split": SPLIT_RULES}, metavars={"n_per_object": "K"},
+    )  # fmt: skip
     add_contactdb_option(render)
     render.set_defaults(func=_render)
 
@@ -166,13 +152,8 @@ def _render(args: argparse.Namespace) -> int:
     manifest = render_dataset(
         expand_objects(args.objects, args.contactdb_root),
         args.out,
-        n_per_object=args.per_object,
-        seed=args.seed,
-        image_size=args.image_size,
-        workers=args.workers,
-        instances=args.instances,
-        split=args.split,
         contactdb_root=args.contactdb_root,
+        **overrides(args, render_dataset, RENDER_OPTIONS),
     )
     print(json.dumps({"out": str(args.out), "counts": manifest["counts"]}))
     return 0

@@ -4,10 +4,24 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
-from graff.policy.config import PRESETS
+from graff.baselines.dapg_config import DEMO_OBS_NOISE, BCConfig, DAPGConfig
+from graff.cli.options import add_config_options, overrides
+from graff.policy.config import PRESETS, PPOConfig
 from graff.sim.config import OBS_STREAMS, PRIORS
+
+BC_FIELDS = ("epochs", "batch_size", "learning_rate")
+"""``BCConfig`` fields offered as ``--bc-<field>``."""
+DAPG_FIELDS = ("lambda0", "lambda1", "demo_batch_size", "scale_by_advantage")
+"""``DAPGConfig`` fields offered as ``--<field>``."""
+PPO_FIELDS = ("total_steps", "n_envs", "n_workers", "learning_rate", "ent_coef", "n_steps")
+"""``PPOConfig`` fields of the RL phase offered as ``--ppo-<field>``."""
+PPO_FLAGS = {
+    "total_steps": ("--steps", "--ppo-total-steps"),
+    "n_envs": ("--n-envs", "--ppo-n-envs"),
+    "n_workers": ("--n-workers", "--ppo-n-workers"),
+    "learning_rate": ("--learning-rate", "--ppo-learning-rate"),
+}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,31 +40,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--demos", type=Path, required=True, metavar="FILE.h5")
     parser.add_argument("--object", required=True, help="the object to train on")
     parser.add_argument("--out", type=Path, required=True, metavar="RUN", help="new run folder")
-    parser.add_argument("--bc-epochs", type=int, help="behaviour-cloning epochs (BCConfig's)")
-    parser.add_argument(
-        "--obs-noise", type=float, help="noise on the demo observations (DEMO_OBS_NOISE)"
-    )
-    parser.add_argument("--steps", type=int, default=None, help="RL env steps (preset's)")
-    parser.add_argument("--learning-rate", type=float, help="RL phase learning rate (preset's)")
     parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
-    parser.add_argument("--n-envs", type=int, default=None, help="parallel envs (preset's)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--lambda0", type=float, help="demo-term weight (DAPGConfig's)")
-    parser.add_argument("--lambda1", type=float, help="its decay per update (DAPGConfig's)")
-    parser.add_argument("--prior", choices=PRIORS, help="the env's prior (the demos')")
-    parser.add_argument("--obs", nargs="+", choices=OBS_STREAMS, help="streams (the demos')")
+    parser.add_argument("--prior", choices=PRIORS, help="the env's prior (default: the demos')")
+    parser.add_argument(
+        "--obs", nargs="+", choices=OBS_STREAMS, help="streams (default: the demos')"
+    )
+    parser.add_argument(
+        "--obs-noise",
+        type=float,
+        help="std of the noise on the normalised demo observations (default: DEMO_OBS_NOISE)",
+    )
+    add_config_options(
+        parser.add_argument_group("behaviour cloning"), BCConfig, BC_FIELDS, prefix="bc_"
+    )
+    add_config_options(parser.add_argument_group("DAPG's demo term"), DAPGConfig, DAPG_FIELDS)
+    add_config_options(
+        parser.add_argument_group("PPO of the RL phase (unset: the preset's)"),
+        PPOConfig, PPO_FIELDS, prefix="ppo_", flags=PPO_FLAGS, defaults="the preset's",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=_train)
 
 
 def _train(args: argparse.Namespace) -> int:
-    from graff.baselines.dapg import BCConfig, DAPGConfig, train_dapg
+    from graff.baselines.dapg import train_dapg
     from graff.baselines.demos import load_demos
     from graff.policy.config import TrainConfig
 
     recorded = load_demos(args.demos).for_objects([args.object])
     options = recorded.episodes[0].env_options  # train in the env the demos were made in
-    ppo = _given(total_steps=args.steps, n_envs=args.n_envs, learning_rate=args.learning_rate)
+    ppo = overrides(args, PPOConfig, PPO_FIELDS, prefix="ppo_")
     config = TrainConfig.from_preset(
         args.preset,
         prior=args.prior or options["prior"],
@@ -64,15 +84,10 @@ def _train(args: argparse.Namespace) -> int:
         recorded,
         config,
         args.out,
-        bc=BCConfig(**_given(epochs=args.bc_epochs)),
-        dapg=DAPGConfig(**_given(lambda0=args.lambda0, lambda1=args.lambda1)),
-        **_given(obs_noise=args.obs_noise),
+        bc=BCConfig(**overrides(args, BCConfig, BC_FIELDS, prefix="bc_")),
+        dapg=DAPGConfig(**overrides(args, DAPGConfig, DAPG_FIELDS)),
+        obs_noise=DEMO_OBS_NOISE if args.obs_noise is None else args.obs_noise,
         progress=not args.no_progress,
     )
     print(f"policy saved to {model}")
     return 0
-
-
-def _given(**options: Any) -> dict[str, Any]:
-    """The options given on the command line (the rest keep the config's defaults)."""
-    return {key: value for key, value in options.items() if value is not None}

@@ -5,10 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from graff.cli.options import add_config_options, overrides
 from graff.sim.config import OBS_STREAMS, PRIORS
+
+RECORD_OPTIONS = ("per_object", "seed", "obs", "prior", "max_attempts", "action_noise")
+"""Parameters of :func:`graff.baselines.demos.record_demos` offered as options."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from graff.baselines.demos import record_demos
+
     demos = subparsers.add_parser("demos", help="demonstrations from the scripted expert")
     commands = demos.add_subparsers(dest="demos_command", metavar="COMMAND", required=True)
     parser = commands.add_parser(
@@ -21,27 +27,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("--objects", nargs="+", required=True, help="objects to demonstrate")
-    parser.add_argument("--per-object", type=int, default=25, help="successful episodes each")
     parser.add_argument("--out", type=Path, required=True, metavar="FILE.h5")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--obs",
-        nargs="+",
-        choices=OBS_STREAMS,
-        default=["proprio", "distances"],
-        help="observation streams to record",
-    )
-    parser.add_argument("--prior", choices=PRIORS, default="graff", help="the env's prior")
-    parser.add_argument("--max-attempts", type=int, help="tries per object (4 x --per-object)")
+    add_config_options(
+        parser, record_demos, RECORD_OPTIONS,
+        choices={"obs": OBS_STREAMS, "prior": PRIORS}, metavars={"action_noise": "STD"},
+    )  # fmt: skip
     parser.add_argument("--noise", action="store_true", help="record with the paper's noise")
-    parser.add_argument(
-        "--action-noise",
-        type=float,
-        default=0.0,
-        metavar="STD",
-        help="noisy recording (DART): executed actions get Gaussian noise of this std, the "
-        "stored labels stay the expert's (default 0)",
-    )
     parser.set_defaults(func=_record)
 
 
@@ -51,13 +42,8 @@ def _record(args: argparse.Namespace) -> int:
     records = record_demos(
         args.objects,
         args.out,
-        per_object=args.per_object,
-        seed=args.seed,
-        obs=tuple(args.obs),
-        prior=args.prior,
         env={"noise": "paper"} if args.noise else None,
-        max_attempts=args.max_attempts,
-        action_noise=args.action_noise,
+        **overrides(args, record_demos, RECORD_OPTIONS),
     )
     for name, record in records.items():
         print(

@@ -19,43 +19,51 @@ import re
 import textwrap
 import types
 import typing
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import cache
 from typing import Any
 
 
 def add_config_options(
     parser: argparse.ArgumentParser | argparse._ArgumentGroup,
-    cls: type,
+    cls: Callable[..., Any],
     names: Sequence[str],
     *,
     prefix: str = "",
     flags: Mapping[str, Sequence[str]] | None = None,
     choices: Mapping[str, Sequence[Any]] | None = None,
     metavars: Mapping[str, str | tuple[str, ...]] | None = None,
+    types: Mapping[str, type] | None = None,
     defaults: Any = None,
 ) -> None:
-    """Add one option per field ``names`` of dataclass ``cls``.
+    """Add one option per field ``names`` of dataclass ``cls`` (or per parameter of a
+    function ``cls``, documented in its ``Args:`` section).
 
     Each option is ``--<prefix><field-name>`` (``flags`` gives a field its own option
     strings, the first one naming it) and stores under ``<prefix><field_name>`` (dashes as
     underscores). ``choices`` restricts a field's values; ``defaults`` (an instance of
     ``cls``, or a phrase such as ``"the preset's"``) is what ``--help`` shows as each
-    default, the class defaults otherwise.
+    default, the class defaults otherwise. ``types`` gives the command-line type of a
+    field whose annotation admits more than the command line can say (a union of kinds).
     """
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
-    known = {f.name: f for f in dataclasses.fields(cls)}
+    known = _defaults(cls)
     for name in names:
         if name not in known:
             raise ValueError(f"{cls.__name__} has no field {name!r}")
         dest = f"{prefix}{name}".replace("-", "_")
         strings = list((flags or {}).get(name, ())) or [f"--{dest.replace('_', '-')}"]
-        default = defaults if isinstance(defaults, str) else _default(known[name], defaults)
-        kind = _unwrap_optional(hints[name])
+        if isinstance(defaults, str):
+            default = defaults
+        else:
+            default = known[name] if defaults is None else getattr(defaults, name)
+        kind = (types or {}).get(name) or _unwrap_optional(hints[name])
         kwargs: dict[str, Any] = {"dest": dest, "default": None}
-        shown = "" if default is dataclasses.MISSING else f" (default: {_show(default)})"
-        kwargs["help"] = (docs.get(name, "") + shown).strip() or None
+        doc = docs.get(name, "")
+        said = default is dataclasses.MISSING or "default" in doc.lower()
+        shown = "" if said else f" (default: {_show(default)})"
+        kwargs["help"] = (doc + shown).strip() or None
         if kind is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif typing.get_origin(kind) is tuple:
@@ -63,6 +71,9 @@ def add_config_options(
             variadic = len(items) == 2 and items[1] is Ellipsis
             kwargs["type"] = items[0]
             kwargs["nargs"] = "+" if variadic else len(items)
+        elif typing.get_origin(kind) in (list, Sequence):
+            kwargs["type"] = typing.get_args(kind)[0]
+            kwargs["nargs"] = "+"
         else:
             kwargs["type"] = kind
         if choices and name in choices:
@@ -75,7 +86,7 @@ def add_config_options(
 
 
 def overrides(
-    args: argparse.Namespace, cls: type, names: Sequence[str], *, prefix: str = ""
+    args: argparse.Namespace, cls: Callable[..., Any], names: Sequence[str], *, prefix: str = ""
 ) -> dict[str, Any]:
     """The fields ``names`` of ``cls`` given on the command line (tuples for lists)."""
     given: dict[str, Any] = {}
@@ -87,10 +98,13 @@ def overrides(
 
 
 @cache
-def field_docs(cls: type) -> dict[str, str]:
+def field_docs(cls: Callable[..., Any]) -> dict[str, str]:
     """One-line documentation of each field: the string under it, else its ``Attributes:``
-    entry in the class docstring."""
-    docs = _attributes_section(inspect.getdoc(cls) or "")
+    entry in the class docstring (a function's: its ``Args:`` entries)."""
+    section = "Attributes" if isinstance(cls, type) else "Args"
+    docs = _attributes_section(inspect.getdoc(cls) or "", section)
+    if not isinstance(cls, type):
+        return docs
     try:
         tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     except (OSError, TypeError):
@@ -108,9 +122,9 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def _attributes_section(docstring: str) -> dict[str, str]:
+def _attributes_section(docstring: str, section: str = "Attributes") -> dict[str, str]:
     docs: dict[str, str] = {}
-    match = re.search(r"^Attributes:\n((?:[ ]+.*\n?)+)", docstring, flags=re.MULTILINE)
+    match = re.search(rf"^{section}:\n((?:[ ]+.*\n?)+)", docstring, flags=re.MULTILINE)
     if not match:
         return docs
     name = None
@@ -139,14 +153,22 @@ def _unwrap_optional(kind: Any) -> Any:
     return kind
 
 
-def _default(field: dataclasses.Field, instance: Any) -> Any:
-    if instance is not None:
-        return getattr(instance, field.name)
-    if field.default is not dataclasses.MISSING:
-        return field.default
-    if field.default_factory is not dataclasses.MISSING:
-        return field.default_factory()
-    return dataclasses.MISSING
+def _defaults(cls: Callable[..., Any]) -> dict[str, Any]:
+    """Each field's (or parameter's) default; ``dataclasses.MISSING`` where it has none."""
+    if dataclasses.is_dataclass(cls):
+        found: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            if f.default is not dataclasses.MISSING:
+                found[f.name] = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                found[f.name] = f.default_factory()
+            else:
+                found[f.name] = dataclasses.MISSING
+        return found
+    return {
+        name: dataclasses.MISSING if p.default is inspect.Parameter.empty else p.default
+        for name, p in inspect.signature(cls).parameters.items()
+    }
 
 
 def _show(value: Any) -> str:

@@ -62,15 +62,18 @@ def task_options(args: argparse.Namespace) -> dict:
     return overrides(args, EnvConfig, TASK_FIELDS)
 
 
+ENV_FIELDS = ("object", "prior", "obs", "mass", "scale")
+"""``EnvConfig`` fields ``graff sim`` offers besides the task options."""
+
+
 def _add_env_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--object", default="mug", help="object name, contactdb:NAME or a path")
-    parser.add_argument("--prior", default="graff", help="graff, com or none")
-    parser.add_argument(
-        "--obs",
-        nargs="+",
-        default=["proprio", "distances"],
-        help="observation streams: image proprio distances",
-    )
+    from graff.sim.config import OBS_STREAMS, PRIORS, EnvConfig
+
+    add_config_options(
+        parser, EnvConfig, ENV_FIELDS,
+        choices={"prior": PRIORS, "obs": OBS_STREAMS},
+        types={"object": str}, metavars={"object": "OBJECT"},
+    )  # fmt: skip
     add_task_options(parser)
 
 
@@ -78,15 +81,10 @@ def _make_env(args: argparse.Namespace, render_mode: str | None = None):
     import gymnasium as gym
 
     import graff  # noqa: F401  (registers the env)
+    from graff.sim.config import EnvConfig
 
-    return gym.make(
-        "graff/Grasp-v0",
-        object=args.object,
-        prior=args.prior,
-        obs=tuple(args.obs),
-        render_mode=render_mode,
-        **task_options(args),
-    )
+    options = {**overrides(args, EnvConfig, ENV_FIELDS), **task_options(args)}
+    return gym.make("graff/Grasp-v0", render_mode=render_mode, **options)
 
 
 def _info(args: argparse.Namespace) -> int:

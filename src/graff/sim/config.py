@@ -7,7 +7,7 @@ allowed.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 
 from graff.objects.asset import AssetError, ObjectAsset, check_yaw_range
 
@@ -206,7 +206,12 @@ class EnvConfig:
     def to_dict(self) -> dict:
         """JSON-friendly dict (objects given as assets are recorded by name)."""
         names = [o.name if isinstance(o, ObjectAsset) else str(o) for o in self.objects]
-        return {**asdict(replace(self, object=())), "object": names}
+        values = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "object"}
+        plain = {
+            k: asdict(v) if is_dataclass(v) and not isinstance(v, type) else v
+            for k, v in values.items()
+        }
+        return {"object": names, **plain}
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:

@@ -218,9 +218,8 @@ def add_object(
             **(HAND_ONLY_BITS if support_contact == "hull" else {}),
         )
     if support_contact == "hull":
-        hull = trimesh.util.concatenate(
-            [trimesh.Trimesh(p.vertices, p.faces, process=False) for p in asset.pieces]
-        ).convex_hull
+        points = np.concatenate([np.asarray(p.vertices) for p in asset.pieces])
+        hull = trimesh.convex.convex_hull(points)
         mesh = spec.add_mesh(name="object_support_hull", scale=[1.0, 1.0, 1.0])
         mesh.uservert = (np.asarray(hull.vertices) * scale).ravel().tolist()
         mesh.userface = np.asarray(hull.faces).ravel().tolist()
