@@ -80,6 +80,9 @@ class PPOConfig:
     """One of :data:`NETWORKS`."""
     net_width: int = 512
     """Units per layer of the ``mlp`` network's actor and critic."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian actions (0: unit variance, the
+    paper's)."""
     device: str = "auto"
     torch_threads: int = 1
     """CPU threads of the learner. One keeps results identical across machines (the thread

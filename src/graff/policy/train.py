@@ -327,7 +327,10 @@ def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
         "ent_coef": ppo.ent_coef,
         "vf_coef": ppo.vf_coef,
         "max_grad_norm": ppo.max_grad_norm,
-        "policy_kwargs": policy_kwargs(ppo.network, ppo.net_width),
+        "policy_kwargs": {
+            **policy_kwargs(ppo.network, ppo.net_width),
+            "log_std_init": ppo.log_std_init,
+        },
         "tensorboard_log": None if run is None else str(run / "tb"),
         "seed": config.seed,
         "device": ppo.device,
