@@ -29,4 +29,5 @@ def test_env_benchmark_compares_fast_physics_with_paper_physics():
     assert result["raw_physics_steps_per_s"] > 0 and result["raw_physics_paper_steps_per_s"] > 0
     ratio = result["raw_physics_steps_per_s"] / result["raw_physics_paper_steps_per_s"]
     assert result["ratio_raw_vs_paper_physics"] == pytest.approx(ratio)
+    assert 0 < result["support_contacts"] < result["support_contacts_paper"]
     assert "physics='paper'" in format_env(result)

@@ -117,6 +117,15 @@ def _render_stepper(env: gym.Env) -> _Stepper:
     return _Stepper(lambda i: cast("GraspEnv", env.unwrapped).render_egocentric(), lambda: None)
 
 
+def support_contacts(env: gym.Env, settle_steps: int = 20) -> int:
+    """Contacts between the object and the table once the object has settled at rest."""
+    base = cast("GraspEnv", env.unwrapped)
+    env.reset(seed=0)
+    for _ in range(settle_steps):
+        info = env.step(base.hold_action())[-1]
+    return int(info["object_table_contacts"])
+
+
 def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]:
     """The env against raw physics and against AdroitHandRelocate-v1 (see module docstring)."""
     import graff  # noqa: F401  (registers graff/Grasp-v0)
@@ -134,6 +143,7 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
     n_adroit_actions = cast(gym.spaces.Box, adroit.action_space).shape[0]
     actions = rng.uniform(-1, 1, (256, n_actions)).astype(np.float32)
     adroit_actions = rng.uniform(-1, 1, (256, n_adroit_actions)).astype(np.float32)
+    contacts = {"fast": support_contacts(state_env), "paper": support_contacts(paper_env)}
     rates = interleaved_rates(
         {
             "raw": _physics_stepper(state_env, actions),
@@ -166,6 +176,8 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
         "raw_physics_steps_per_s": raw,
         "raw_physics_paper_steps_per_s": rates["raw_paper"],
         "ratio_raw_vs_paper_physics": raw / rates["raw_paper"],
+        "support_contacts": contacts[grasp_env.config.physics],
+        "support_contacts_paper": contacts["paper"],
         "env_state_steps_per_s": state,
         "env_image_steps_per_s": image["image"],
         "rgbd_render_pass_ms": render_ms,
@@ -188,6 +200,8 @@ def format_env(r: dict[str, Any]) -> str:
             f"    the same with physics='paper'            : "
             f"{r['raw_physics_paper_steps_per_s']:9.0f} steps/s  "
             f"(ratio {r['ratio_raw_vs_paper_physics']:.2f}, target >= 3)",
+            f"    object-table contacts at rest            : {r['support_contacts']:9d}  "
+            f"(physics='paper': {r['support_contacts_paper']})",
             f"(b) graff/Grasp-v0, state observations       : "
             f"{r['env_state_steps_per_s']:9.0f} steps/s",
             f"(c) graff/Grasp-v0, image observations       : "
