@@ -83,6 +83,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     export.set_defaults(func=_export)
 
+    curve = subparsers.add_parser(
+        "curve",
+        help="a training run's learning curve (success, held steps per bin of env steps)",
+        description=(
+            "Bin RUN's training episodes by env steps and print, per bin, the share that "
+            "succeeded, the mean held steps, the share that held the object at all and the "
+            "final hand-affordance distance, with the training time at each checkpoint."
+        ),
+    )
+    curve.add_argument("run", type=Path, metavar="RUN")
+    curve.add_argument("--bin", type=int, default=100_000, help="env steps per bin (100000)")
+    curve.add_argument("--out", type=Path, help="write the curve as JSON (with its command)")
+    curve.set_defaults(func=_curve)
+
+
+def _curve(args: argparse.Namespace) -> int:
+    from graff.io import command_line, write_json
+    from graff.policy.curve import training_curve
+
+    result = training_curve(args.run, args.bin)
+    print(
+        f"{'steps':>8} {'episodes':>8} {'success':>8} {'held/ep':>8} {'holding':>8} {'dist m':>7}"
+    )
+    for row in result["curve"]:
+        distance = row["mean_final_affordance_distance_m"]
+        print(
+            f"{row['steps_up_to'] / 1e6:7.2f}M {row['episodes']:8d} {row['success']:8.3f} "
+            f"{row['mean_held_steps']:8.2f} {row['episodes_holding_at_all']:8.3f} "
+            f"{'-' if distance is None else f'{distance:.3f}':>7}"
+        )
+    if args.out is not None:
+        write_json(args.out, {"command": command_line(), **result})
+    return 0
+
 
 def _export(args: argparse.Namespace) -> int:
     from graff.policy.export import export_policy

@@ -8,6 +8,7 @@ A run directory holds everything needed to inspect, resume or reuse a run::
     checkpoints/latest.json      which checkpoint is newest
     episodes.csv                 one row per finished episode (success, reward terms, ...)
     training.json                env steps and wall-clock seconds of training, per session
+                                 and at each checkpoint
     tb/                          TensorBoard logs
     model.zip, normalizer.pkl    the final policy
 
@@ -177,22 +178,32 @@ class TrainingClock:
         self.path = run / "training.json"
         previous = read_json(self.path, "training log") if self.path.is_file() else {}
         self.sessions: list[dict[str, Any]] = list(previous.get("sessions", []))
+        self.checkpoints: dict[str, float] = {
+            step: seconds
+            for step, seconds in previous.get("checkpoints", {}).items()
+            if int(step) <= start_step  # a resumed run drops the ones it will redo
+        }
         self.session = {"command": command_line(), "start_step": start_step}
         self.start = time.perf_counter()
 
-    def write(self, step: int) -> None:
+    def write(self, step: int, checkpoint: bool = False) -> None:
+        """Record the run's progress at ``step``; ``checkpoint``: a checkpoint was saved there."""
         session = {
             **self.session,
             "end_step": step,
             "seconds": round(time.perf_counter() - self.start, 1),
         }
         sessions = [*self.sessions, session]
+        seconds = round(sum(s["seconds"] for s in sessions), 1)
+        if checkpoint:
+            self.checkpoints[str(step)] = seconds
         write_json(
             self.path,
             {
                 "steps": step,
-                "seconds": round(sum(s["seconds"] for s in sessions), 1),
+                "seconds": seconds,
                 "sessions": sessions,
+                "checkpoints": dict(self.checkpoints),
             },
         )
 
@@ -216,7 +227,7 @@ class Checkpointer(BaseCallback):
         if self.num_timesteps >= self._next:
             save_checkpoint(self.model, self.run)
             if self.clock is not None:
-                self.clock.write(self.num_timesteps)
+                self.clock.write(self.num_timesteps, checkpoint=True)
             self._next = (self.num_timesteps // self.every + 1) * self.every
 
     def _on_step(self) -> bool:

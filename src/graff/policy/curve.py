@@ -1,0 +1,66 @@
+"""Learning curves of a training run from its ``episodes.csv`` and ``training.json``.
+
+:func:`training_curve` bins the run's training episodes by env steps and reports, per bin,
+how often an episode succeeded (held for its last 50 steps), how many steps it held the
+object on average, how many episodes held it at all, and the final hand-affordance distance;
+with the wall-clock training time at each checkpoint, so that a checkpoint can be chosen
+by time budget.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+from graff.io import read_json
+
+
+def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
+    """Per ``bin_steps`` of env steps: episodes, success, held steps; checkpoint times."""
+    if bin_steps < 1:
+        raise ValueError(f"bin_steps must be a positive integer, got {bin_steps}")
+    run = Path(run)
+    path = run / "episodes.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run}: no episodes.csv (not a training run?)")
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    bins: dict[int, list[dict[str, str]]] = {}
+    for row in rows:
+        bins.setdefault(int(row["timesteps"]) // bin_steps, []).append(row)
+    curve = [
+        _summary((index + 1) * bin_steps, episodes) for index, episodes in sorted(bins.items())
+    ]
+    clock = run / "training.json"
+    training = read_json(clock, "training log") if clock.is_file() else {}
+    return {
+        "run": str(run),
+        "bin_steps": bin_steps,
+        "steps": training.get("steps"),
+        "seconds": training.get("seconds"),
+        "checkpoint_seconds": training.get("checkpoints", {}),
+        "curve": curve,
+    }
+
+
+def _summary(steps_up_to: int, episodes: list[dict[str, str]]) -> dict[str, Any]:
+    held = [float(e["reward_success"]) for e in episodes]  # R_succ is 1 per held step
+    distances = [float(e["final_affordance_distance"]) for e in episodes]
+    distances = [d for d in distances if not math.isnan(d)]
+    n = len(episodes)
+    return {
+        "steps_up_to": steps_up_to,
+        "episodes": n,
+        "success": sum(e["success"] == "True" for e in episodes) / n,
+        "mean_held_steps": sum(held) / n,
+        "episodes_holding_at_all": sum(h > 0 for h in held) / n,
+        "mean_final_affordance_distance_m": sum(distances) / len(distances) if distances else None,
+    }
+
+
+def checkpoint_within(curve: dict[str, Any], seconds: float) -> int | None:
+    """The step of the last checkpoint saved within ``seconds`` of training (None: none)."""
+    steps = [int(s) for s, t in curve["checkpoint_seconds"].items() if t <= seconds]
+    return max(steps) if steps else None

@@ -1,0 +1,44 @@
+"""Learning curves from a run's episodes.csv and training.json."""
+
+import json
+
+import pytest
+
+from graff.cli import main
+from graff.policy.curve import checkpoint_within, training_curve
+
+HEADER = "timesteps,env,object,success,held_steps,return,reward_success,final_affordance_distance"
+
+
+def _run(tmp_path):
+    rows = [
+        "100,0,mug,False,0,-5,0.0,0.30",
+        "150,1,mug,False,0,-4,6.0,0.10",
+        "250,0,mug,True,50,40,60.0,0.02",
+        "260,1,mug,False,0,-3,0.0,nan",
+    ]
+    (tmp_path / "episodes.csv").write_text("\n".join([HEADER, *rows]) + "\n")
+    training = {"steps": 300, "seconds": 30.0, "checkpoints": {"128": 12.0, "256": 25.0}}
+    (tmp_path / "training.json").write_text(json.dumps(training))
+    return tmp_path
+
+
+def test_curve_bins_episodes_by_env_steps(tmp_path):
+    curve = training_curve(_run(tmp_path), bin_steps=200)
+    first, second = curve["curve"]
+    assert first["steps_up_to"] == 200 and first["episodes"] == 2 and first["success"] == 0
+    assert first["mean_held_steps"] == 3.0 and first["episodes_holding_at_all"] == 0.5
+    assert first["mean_final_affordance_distance_m"] == pytest.approx(0.2)
+    assert second["success"] == 0.5 and second["mean_final_affordance_distance_m"] == 0.02
+    assert checkpoint_within(curve, 24.0) == 128 and checkpoint_within(curve, 5.0) is None
+
+
+def test_graff_curve_writes_json_with_its_command(tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    run = _run(tmp_path / "run")
+    out = tmp_path / "curve.json"
+    assert main(["curve", str(run), "--bin", "200", "--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert "command" in result and len(result["curve"]) == 2
+    assert main(["curve", str(tmp_path / "nothing")]) == 2
+    assert "no episodes.csv" in capsys.readouterr().err
