@@ -75,6 +75,16 @@ def test_variants_are_env_configurations():
     assert contact["prior"] == "none"
 
 
+def test_mass_curriculum_rises_to_the_full_mass():
+    config = TrainConfig(mass_curriculum=(0.2, 1000))
+    assert [config.mass_scale_at(s) for s in (0, 500, 1000, 5000)] == pytest.approx(
+        [0.2, 0.6, 1.0, 1.0]
+    )
+    assert TrainConfig().mass_scale_at(0) == 1.0
+    with pytest.raises(TrainConfigError, match="0 < start <= 1"):
+        TrainConfig(mass_curriculum=(1.5, 1000))
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -235,6 +245,8 @@ def test_training_clock_records_steps_and_seconds(smoke_run):
     clock = json.loads((smoke_run / "training.json").read_text())
     assert clock["steps"] == 192 and clock["seconds"] > 0  # 256 asked: whole updates of 3 x 64
     assert clock["sessions"][0]["start_step"] == 0
+    assert list(clock["checkpoints"]) == ["64", "128", "192"]
+    assert clock["checkpoints"]["192"] == clock["seconds"]
 
 
 def test_exported_policy_evaluates_like_its_run(smoke_run, tmp_path, capsys):
@@ -264,10 +276,12 @@ def _parameters(model_path: Path) -> dict[str, torch.Tensor]:
 def test_interrupted_and_resumed_run_continues_identically(tmp_path):
     # Rollouts of 50 steps per env end where the (shortened) 50-step episodes do, so the
     # checkpoint after the first update holds every env at an episode start: resuming
-    # replays those resets instead of re-seeding the envs.
+    # replays those resets instead of re-seeding the envs. The mass curriculum changes the
+    # object's mass at every update, so the resumed run must also pick up its schedule.
     config = TrainConfig.from_preset(
         "smoke", objects=("mug",), env={"max_episode_steps": 50}, ppo_n_envs=2,
         ppo_n_workers=1, ppo_n_steps=50, ppo_total_steps=200, ppo_checkpoint_every=100,
+        mass_curriculum=(0.4, 200),
     )  # fmt: skip
     whole = train(config, tmp_path / "whole", progress=False)
     part = train(config.with_ppo(total_steps=100), tmp_path / "part", progress=False)

@@ -253,3 +253,25 @@ def test_distances_are_hand_point_major_and_proprio_is_qpos_then_qvel(block):
     env, obs, _, _ = _step_info(block, "none")
     com = env.data.xipos[env._world.object_body]
     np.testing.assert_allclose(obs["distances"], com - env.hand_points()[-1], atol=1e-6)
+
+
+def test_mass_scale_applies_at_reset_like_an_object_built_at_that_mass(block):
+    scaled = gym.make("graff/Grasp-v0", object=block, mass=1.0)
+    direct = gym.make("graff/Grasp-v0", object=block, mass=0.3)
+    scaled.unwrapped.set_mass_scale(0.3)
+    for env in (scaled, direct):
+        env.reset(seed=0, options={"yaw": 0.0})
+    a, b = scaled.unwrapped, direct.unwrapped
+    assert a.object_mass == pytest.approx(0.3) and b.object_mass == pytest.approx(0.3)
+    np.testing.assert_allclose(a.model.dof_invweight0, b.model.dof_invweight0, rtol=1e-9)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        action = rng.uniform(-1, 1, 30).astype(np.float32)
+        a_obs = scaled.step(action)[0]
+        b_obs = direct.step(action)[0]
+    np.testing.assert_allclose(a_obs["proprio"], b_obs["proprio"], atol=1e-6)
+    with pytest.raises(ConfigError, match="mass scale must be > 0"):
+        a.set_mass_scale(0.0)
+    a.set_mass_scale(1.0)
+    scaled.reset(seed=0)
+    assert a.object_mass == pytest.approx(1.0)

@@ -173,6 +173,10 @@ class TrainConfig:
         preset: name of the :data:`PRESETS` entry the PPO hyperparameters start from.
         ppo: the PPO hyperparameters (the preset's, with any overrides).
         env: extra environment options (see :class:`graff.sim.config.EnvConfig`).
+        mass_curriculum: ``(start, steps)``: train with each object's mass scaled by
+            ``start`` at first, rising linearly to its full mass at ``steps`` env steps
+            (None: the full mass throughout, as the paper trains). Evaluation always uses
+            the full mass.
     """
 
     prior: str = "graff"
@@ -183,9 +187,18 @@ class TrainConfig:
     seed: int = 0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     env: dict[str, Any] = field(default_factory=dict)
+    mass_curriculum: tuple[float, int] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objects", tuple(self.objects))
+        if self.mass_curriculum is not None:
+            start, steps = self.mass_curriculum
+            object.__setattr__(self, "mass_curriculum", (float(start), int(steps)))
+            if not (0 < start <= 1 and steps > 0):
+                raise TrainConfigError(
+                    "mass_curriculum must be (start, steps) with 0 < start <= 1 and steps > 0, "
+                    f"got {self.mass_curriculum}"
+                )
         object.__setattr__(self, "obs", tuple(self.obs))
         if isinstance(self.ppo, dict):
             object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
@@ -224,6 +237,13 @@ class TrainConfig:
     def with_ppo(self, **changes: Any) -> TrainConfig:
         """A copy with some PPO hyperparameters changed."""
         return replace(self, ppo=replace(self.ppo, **changes))
+
+    def mass_scale_at(self, step: int) -> float:
+        """The factor on each object's mass at env step ``step`` (1 without a curriculum)."""
+        if self.mass_curriculum is None:
+            return 1.0
+        start, steps = self.mass_curriculum
+        return start + (1.0 - start) * min(1.0, max(0, step) / steps)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -234,6 +234,27 @@ class Checkpointer(BaseCallback):
         return True
 
 
+class MassCurriculum(BaseCallback):
+    """Sets each env's object-mass scale from :meth:`TrainConfig.mass_scale_at` at every
+    rollout start; the envs apply it at their next reset."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        super().__init__()
+        self.config = config
+
+    def _on_rollout_start(self) -> None:
+        set_mass_scale(self.training_env, self.config, self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def set_mass_scale(venv: VecEnv, config: TrainConfig, step: int) -> None:
+    """Give every env the curriculum's mass scale at ``step`` (nothing without one)."""
+    if config.mass_curriculum is not None:
+        venv.env_method("set_mass_scale", config.mass_scale_at(step))
+
+
 @dataclass
 class _Rates:
     start: float = field(default_factory=time.perf_counter)
@@ -364,6 +385,7 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     torch.set_num_threads(config.ppo.torch_threads)
     # The envs come first, so a bad option or object leaves no half-made run folder behind.
     venv = normalize_observations(make_vec_env(config), config)
+    set_mass_scale(venv, config, 0)
     try:
         run.mkdir(parents=True, exist_ok=True)
         write_json(
@@ -411,6 +433,9 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     model = PPO.load(
         model_path, env=venv, device=config.ppo.device, tensorboard_log=str(run / "tb")
     )
+    # The resets at the end of the last rollout used the scale set at that rollout's start.
+    rollout = config.ppo.n_envs * config.ppo.n_steps
+    set_mass_scale(venv, config, model.num_timesteps - rollout)
     _restore_envs(model, venv, state.get("envs"))
     _set_rng_state(state["rng"])
     logger.info("resuming %s at step %d", run, model.num_timesteps)
@@ -444,6 +469,7 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
         [
             EpisodeLogger(run / "episodes.csv"),
             Checkpointer(run, config.ppo.checkpoint_every, clock),
+            MassCurriculum(config),
             StepRate(),
         ]
     )
@@ -458,7 +484,7 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
             )
         save_checkpoint(model, run)
         save_policy(model, run)
-        clock.write(model.num_timesteps)
+        clock.write(model.num_timesteps, checkpoint=True)
     finally:
         train_env = model.get_env()
         assert train_env is not None  # PPO was built with its env

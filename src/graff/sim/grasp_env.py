@@ -85,6 +85,10 @@ class _World:
     geom_kind: np.ndarray
     """Per geom: _THUMB, _FINGER, _HAND, _OBJECT, _TABLE or 0."""
     ego_camera: int
+    object_mass: float
+    """The object's compiled mass (kg), before any :meth:`GraspEnv.set_mass_scale`."""
+    object_inertia: np.ndarray
+    mass_scale: float = 1.0
     ego_renderer: RGBDRenderer | None = None
     video_renderer: mujoco.Renderer | None = None
 
@@ -153,6 +157,7 @@ class GraspEnv(gym.Env):
         self._rest_com_z = 0.0
         self._steps = 0
         self._reset_rng: dict[str, Any] | None = None
+        self._mass_scale = 1.0
 
     # ---------------------------------------------------------------- set-up
     def _make_source(self, predictor: AffordanceSource | None) -> AffordanceSource:
@@ -223,6 +228,8 @@ class GraspEnv(gym.Env):
             hand_point_sites=np.array([model.site(s).id for s in entities.HAND_POINT_SITES]),
             geom_kind=geom_kind,
             ego_camera=model.camera(entities.EGO_CAMERA).id,
+            object_mass=float(model.body_mass[object_body]),
+            object_inertia=model.body_inertia[object_body].copy(),
         )
 
     def _make_observation_space(self) -> spaces.Dict:
@@ -326,6 +333,7 @@ class GraspEnv(gym.Env):
         if unknown:
             raise ConfigError(f"unknown reset option(s) {sorted(unknown)}; allowed: yaw, object")
         self._world = self._get_world(self._choose_object(options.get("object")))
+        self._apply_mass_scale()
         if "yaw" in options:
             yaw = float(options["yaw"])
         else:
@@ -379,6 +387,28 @@ class GraspEnv(gym.Env):
         obs = self._observe(state)
         self._last_obs = obs
         return obs, self._reward(terms), False, False, self._info(state, terms)
+
+    def set_mass_scale(self, scale: float) -> None:
+        """Scale the object's mass (and inertia) by ``scale`` from the next reset on, e.g.
+        for a training curriculum; 1 is the configured mass."""
+        if not scale > 0:
+            raise ConfigError(f"mass scale must be > 0, got {scale}")
+        self._mass_scale = float(scale)
+
+    @property
+    def object_mass(self) -> float:
+        """The current object's mass in kg, as simulated."""
+        return float(self.model.body_mass[self._world.object_body])
+
+    def _apply_mass_scale(self) -> None:
+        world = self._world
+        if world.mass_scale == self._mass_scale:
+            return
+        body = world.object_body
+        world.model.body_mass[body] = world.object_mass * self._mass_scale
+        world.model.body_inertia[body] = world.object_inertia * self._mass_scale
+        mujoco.mj_setConst(world.model, world.data)  # the solver's mass-dependent constants
+        world.mass_scale = self._mass_scale
 
     def resume_state(self) -> dict[str, Any]:
         """What a resumed training run restores: whether the episode has not stepped yet and
