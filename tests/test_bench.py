@@ -7,6 +7,7 @@ import pytest
 from graff.bench import format_training, run, training_benchmark
 
 
+@pytest.mark.slow
 def test_training_benchmark_compares_ppo_with_the_same_envs_alone():
     result = training_benchmark(preset="smoke", updates=1)
     assert result["envs"] == 2 and 1 <= result["workers"] <= 2

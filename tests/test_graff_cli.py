@@ -7,10 +7,10 @@ import sys
 
 
 def test_a_closed_pipe_ends_quietly():
-    """`graff objects list | head -1`: the reader leaves early, and graff stops without a
+    """`graff sim info | head -1`: the reader leaves early, and graff stops without a
     traceback, with the shell's status for a closed pipe."""
     process = subprocess.Popen(
-        [sys.executable, "-m", "graff.cli", "objects", "list"],
+        [sys.executable, "-m", "graff.cli", "sim", "info"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )

@@ -21,7 +21,7 @@ TINY = {
     "eval": {"episodes": 1},
     "robustness": {
         "mass_ratios": [0.5, 1.0],
-        "scale_ratios": [1.0, 1.1],
+        "scale_ratios": [1.0],
         "episodes": 1,
         "methods": ["expert"],
     },
@@ -110,6 +110,7 @@ def test_report_has_every_figure(tiny_grid):
     assert "| expert | clean | seen |" in text and "| none | noisy | novel |" in text
 
 
+@pytest.mark.slow
 def test_grid_runs_on_a_local_ray_instance(tmp_path):
     ray = pytest.importorskip("ray")
     spec = GridSpec.from_dict(

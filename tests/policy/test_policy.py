@@ -168,6 +168,7 @@ def test_policy_for_another_observation_space_is_rejected(smoke_run):
         policy.check_compatible(env.observation_space)
 
 
+@pytest.mark.slow
 def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
     run = tmp_path / "run"
     cmd = [

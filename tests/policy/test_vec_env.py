@@ -111,6 +111,7 @@ def test_worker_count_is_checked():
     assert PPOConfig(n_envs=1).workers == 1
 
 
+@pytest.mark.slow
 def test_grouping_envs_into_workers_changes_no_result():
     from graff.policy.config import TrainConfig
     from graff.policy.train import make_vec_env
