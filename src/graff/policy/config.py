@@ -137,9 +137,11 @@ PRESETS: dict[str, PPOConfig] = {
     ),
     # Sized for a 2-core CPU (choices and their measured reasons: README, "Stage II on a
     # CPU"): 16 envs shared by the worker processes, so the policy acts on batches of 16;
-    # SB3's own MLP actor and critic of 256 units; 256 steps per env per update.
+    # SB3's own MLP actor and critic of 256 units; 256 steps per env per update; initial
+    # action std e^-1.
     "cpu": PPOConfig(
         learning_rate=3e-4,
+        log_std_init=-1.0,
         n_envs=16,
         n_steps=256,
         n_minibatches=8,
