@@ -160,7 +160,7 @@ def env_benchmark(steps: int = 3000, object_name: str = "mug") -> dict[str, Any]
             "image": _env_stepper(image_env, actions),
             "render": _render_stepper(image_env),
         },
-        max(200, steps // 5),
+        max(50, steps // 5),
         chunk=50,
     )
     render_ms = 1000 / image["render"]

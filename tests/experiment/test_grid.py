@@ -93,7 +93,9 @@ def test_interrupted_grid_resumes_without_redoing_cells(tiny_grid):
 
 
 def test_report_has_every_figure(tiny_grid):
-    report = write_report(tiny_grid, extra_sections=["## Stage I: affordance anticipation", ""])
+    report = write_report(
+        tiny_grid, videos=False, extra_sections=["## Stage I: affordance anticipation", ""]
+    )
     text = report.read_text()
     assert text.index("## Stage I") < text.index("## Results")
     folder = report.parent
@@ -104,10 +106,16 @@ def test_report_has_every_figure(tiny_grid):
         "robustness_expert.png",
     ):
         assert (folder / name).is_file() and f"({name})" in text
-    videos = sorted((folder / "videos").glob("*.mp4"))
+    assert "| expert | clean | seen |" in text and "| none | noisy | novel |" in text
+
+
+@pytest.mark.slow
+def test_report_shows_a_video_of_each_method(tiny_grid, tmp_path):
+    report = write_report(tiny_grid, folder=tmp_path / "report")
+    text = report.read_text()
+    videos = sorted((report.parent / "videos").glob("*.mp4"))
     assert len(videos) == 4 and all(v.stat().st_size > 10_000 for v in videos)
     assert text.count("**success**") + text.count("**failure**") == 4
-    assert "| expert | clean | seen |" in text and "| none | noisy | novel |" in text
 
 
 @pytest.mark.slow
