@@ -19,7 +19,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import trimesh
 
 from graff.objects.asset import ObjectAsset
 
@@ -218,11 +217,10 @@ def add_object(
             **(HAND_ONLY_BITS if support_contact == "hull" else {}),
         )
     if support_contact == "hull":
+        # Vertices without faces: MuJoCo makes the mesh their convex hull (qhull).
         points = np.concatenate([np.asarray(p.vertices) for p in asset.pieces])
-        hull = trimesh.convex.convex_hull(points)
         mesh = spec.add_mesh(name="object_support_hull", scale=[1.0, 1.0, 1.0])
-        mesh.uservert = (np.asarray(hull.vertices) * scale).ravel().tolist()
-        mesh.userface = np.asarray(hull.faces).ravel().tolist()
+        mesh.uservert = (points * scale).ravel().tolist()
         body.add_geom(
             name="object_support",
             type=mujoco.mjtGeom.mjGEOM_MESH,

@@ -85,9 +85,10 @@ class _World:
     geom_kind: np.ndarray
     """Per geom: _THUMB, _FINGER, _HAND, _OBJECT, _TABLE or 0."""
     ego_camera: int
-    object_mass: float
-    """The object's compiled mass (kg), before any :meth:`GraspEnv.set_mass_scale`."""
-    object_inertia: np.ndarray
+    base_mass: float
+    """The object's compiled mass (kg) and inertia, before any
+    :meth:`GraspEnv.set_mass_scale`."""
+    base_inertia: np.ndarray
     mass_scale: float = 1.0
     ego_renderer: RGBDRenderer | None = None
     video_renderer: mujoco.Renderer | None = None
@@ -228,8 +229,8 @@ class GraspEnv(gym.Env):
             hand_point_sites=np.array([model.site(s).id for s in entities.HAND_POINT_SITES]),
             geom_kind=geom_kind,
             ego_camera=model.camera(entities.EGO_CAMERA).id,
-            object_mass=float(model.body_mass[object_body]),
-            object_inertia=model.body_inertia[object_body].copy(),
+            base_mass=float(model.body_mass[object_body]),
+            base_inertia=model.body_inertia[object_body].copy(),
         )
 
     def _make_observation_space(self) -> spaces.Dict:
@@ -405,8 +406,8 @@ class GraspEnv(gym.Env):
         if world.mass_scale == self._mass_scale:
             return
         body = world.object_body
-        world.model.body_mass[body] = world.object_mass * self._mass_scale
-        world.model.body_inertia[body] = world.object_inertia * self._mass_scale
+        world.model.body_mass[body] = world.base_mass * self._mass_scale
+        world.model.body_inertia[body] = world.base_inertia * self._mass_scale
         mujoco.mj_setConst(world.model, world.data)  # the solver's mass-dependent constants
         world.mass_scale = self._mass_scale
 
