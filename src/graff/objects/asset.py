@@ -297,16 +297,24 @@ def check_yaw_range(yaw_range: tuple[float, float] | list[float]) -> None:
         )
 
 
-def affordance_direction(asset: ObjectAsset) -> np.ndarray | None:
-    """Unit xy direction from the object's centre of mass to its affordance region's
-    centroid (object frame), or None without a contact map or with a region centred on it."""
+def affordance_offset(asset: ObjectAsset) -> np.ndarray | None:
+    """The xy vector (m, object frame) from the object's centre of mass to its affordance
+    region's centroid: the lever arm of a grasp on the region; None without a contact map."""
     points = asset.affordance_points
     if len(points) == 0:
         return None
     volumes = np.array([piece.volume for piece in asset.pieces])
     centres = np.array([piece.center_mass for piece in asset.pieces])
     com = (volumes[:, None] * centres).sum(axis=0) / volumes.sum()
-    offset = points[:, :2].mean(axis=0) - com[:2]
+    return points[:, :2].mean(axis=0) - com[:2]
+
+
+def affordance_direction(asset: ObjectAsset) -> np.ndarray | None:
+    """Unit xy direction of :func:`affordance_offset`, or None without a contact map or with
+    a region centred on the centre of mass."""
+    offset = affordance_offset(asset)
+    if offset is None:
+        return None
     norm = float(np.linalg.norm(offset))
     return offset / norm if norm > 1e-4 else None
 

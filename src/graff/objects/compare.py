@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graff.objects.asset import ObjectAsset, rest_extents
+from graff.objects.asset import ObjectAsset, affordance_offset, rest_extents
 from graff.objects.builtin import CATEGORIES, PAPER_EXTENTS_CM, make_builtin
 from graff.objects.contactdb import contactdb_names, default_contactdb_root, load_contactdb
 
@@ -28,7 +28,7 @@ def compare_with_paper(contactdb_root: str | Path | None = None) -> dict[str, di
             "typical_extents_cm": _cm(rest_extents(typical)),
             "seed0_extents_cm": _cm(asset.rest_extents),
             "coverage": round(asset.coverage, 3),
-            "affordance_offset_cm": round(100 * _affordance_offset(asset), 1),
+            "affordance_offset_cm": round(100 * _lever_arm(asset), 1),
             "contactdb_coverage": None,
         }
         if name in real:
@@ -48,16 +48,10 @@ def format_row(row: dict) -> tuple[str, str, str, str]:
     return paper, typical, f"{row['coverage']:.2f}", "-" if real is None else f"{real:.2f}"
 
 
-def _affordance_offset(asset: ObjectAsset) -> float:
-    """Distance (m), in plan, from the centre of mass to the affordance region's centroid:
-    the lever arm of a grasp on the region (0 without a region)."""
-    points = asset.affordance_points
-    if not len(points):
-        return 0.0
-    volumes = np.array([piece.volume for piece in asset.pieces])
-    centres = np.array([piece.center_mass for piece in asset.pieces])
-    com = volumes @ centres / volumes.sum()
-    return float(np.linalg.norm((points.mean(axis=0) - com)[:2]))
+def _lever_arm(asset: ObjectAsset) -> float:
+    """Plan distance (m) from the centre of mass to the affordance centroid (0 without one)."""
+    offset = affordance_offset(asset)
+    return 0.0 if offset is None else float(np.linalg.norm(offset))
 
 
 def _cm(extents: np.ndarray) -> list[float]:
