@@ -12,6 +12,7 @@ import torch
 from stable_baselines3 import PPO
 
 from graff.io import read_json
+from graff.policy.export import SHIPPED_OBJECTS
 
 CLIP_OBS = 10.0  # VecNormalize's default clipping, used in training
 
@@ -56,8 +57,6 @@ class TrainedPolicy:
         those take the place of the library's objects of the same name, so the policy meets
         the objects it learned on even after the library changes."""
         options = dict(self.config.get("env_options", {}))
-        from graff.policy.export import SHIPPED_OBJECTS
-
         shipped = self.run / SHIPPED_OBJECTS
         if "object" in options and shipped.is_dir():
             names = options["object"]
