@@ -5,7 +5,7 @@ import json
 import pytest
 
 from graff.cli import main
-from graff.policy.curve import checkpoint_within, training_curve
+from graff.policy.curve import checkpoint_within, episode_rows, training_curve
 
 HEADER = "timesteps,env,object,success,held_steps,return,reward_success,final_affordance_distance"
 
@@ -42,3 +42,23 @@ def test_graff_curve_writes_json_with_its_command(tmp_path, capsys):
     assert "command" in result and len(result["curve"]) == 2
     assert main(["curve", str(tmp_path / "nothing")]) == 2
     assert "no episodes.csv" in capsys.readouterr().err
+
+
+def test_episodes_a_resumed_run_did_again_are_counted_once(tmp_path):
+    rows = [
+        "100,0,mug,False,0,-5,0.0,0.3",
+        "200,0,mug,False,0,-5,0.0,0.3",
+        "300,0,mug,False,0,-5,0.0,0.3",  # logged after the checkpoint at 200, then killed
+        "250,0,mug,False,0,-5,0.0,0.3",  # the resumed session from 200 on
+        "300,1,mug,False,0,-5,0.0,0.3",
+    ]
+    path = tmp_path / "episodes.csv"
+    path.write_text("\n".join([HEADER, *rows]) + "\n")
+    kept = episode_rows(path)
+    assert [(r["timesteps"], r["env"]) for r in kept] == [
+        ("100", "0"),
+        ("200", "0"),
+        ("250", "0"),
+        ("300", "1"),
+    ]
+    assert [r["timesteps"] for r in episode_rows(path, upto=200)] == ["100", "200"]

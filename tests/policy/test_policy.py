@@ -287,7 +287,15 @@ def test_interrupted_and_resumed_run_continues_identically(tmp_path):
     whole = train(config, tmp_path / "whole", progress=False)
     part = train(config.with_ppo(total_steps=100), tmp_path / "part", progress=False)
     assert PPO.load(part, device="cpu").num_timesteps == 100
+    episodes = tmp_path / "part" / "episodes.csv"
+    with episodes.open("a") as f:  # as if killed after logging an episode past the checkpoint
+        f.write(episodes.read_text().splitlines()[-1].replace("100,", "150,", 1) + "\n")
     resumed = resume(tmp_path / "part", progress=False, total_steps=200)
+    steps = [line.split(",")[0] for line in episodes.read_text().splitlines()[1:]]
+    assert steps == [
+        line.split(",")[0]
+        for line in (tmp_path / "whole" / "episodes.csv").read_text().splitlines()[1:]
+    ]
     expected, got = _parameters(whole), _parameters(resumed)
     assert expected.keys() == got.keys()
     for name in expected:

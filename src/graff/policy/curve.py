@@ -17,6 +17,25 @@ from typing import Any
 from graff.io import read_json
 
 
+def episode_rows(path: str | Path, upto: int | None = None) -> list[dict[str, str]]:
+    """The rows of an ``episodes.csv``, without the episodes a resumed run did again.
+
+    A run killed after its last checkpoint has logged episodes that its resumed session
+    logs again from that checkpoint on: wherever the step count falls back, the rows
+    logged beyond it are dropped. ``upto`` also drops the rows beyond that step.
+    """
+    with Path(path).open() as f:
+        kept: list[dict[str, str]] = []
+        for row in csv.DictReader(f):
+            step = int(row["timesteps"])
+            while kept and int(kept[-1]["timesteps"]) > step:
+                kept.pop()
+            kept.append(row)
+    if upto is not None:
+        kept = [row for row in kept if int(row["timesteps"]) <= upto]
+    return kept
+
+
 def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
     """Per ``bin_steps`` of env steps: episodes, success, held steps; checkpoint times."""
     if bin_steps < 1:
@@ -25,8 +44,7 @@ def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
     path = run / "episodes.csv"
     if not path.is_file():
         raise FileNotFoundError(f"{run}: no episodes.csv (not a training run?)")
-    with path.open() as f:
-        rows = list(csv.DictReader(f))
+    rows = episode_rows(path)
     bins: dict[int, list[dict[str, str]]] = {}
     for row in rows:
         bins.setdefault(int(row["timesteps"]) // bin_steps, []).append(row)

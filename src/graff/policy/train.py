@@ -41,6 +41,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 from graff.io import atomic_write, command_line, read_json, write_json
 from graff.io import versions as package_versions
 from graff.policy.config import TrainConfig, TrainConfigError, env_options
+from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import WorkerPoolVecEnv
 from graff.sim import task
@@ -146,9 +147,16 @@ class EpisodeLogger(BaseCallback):
         self._recent: list[dict[str, Any]] = []
 
     def _on_training_start(self) -> None:
-        if not self.path.exists():
-            with self.path.open("w", newline="") as f:
-                csv.writer(f).writerow(EPISODE_FIELDS)
+        # A resumed run redoes the episodes logged after its checkpoint: drop those rows.
+        rows = episode_rows(self.path, upto=self.num_timesteps) if self.path.exists() else []
+
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
+                writer.writeheader()
+                writer.writerows(rows)
+
+        atomic_write(self.path, write)
 
     def _on_step(self) -> bool:
         rows = []
