@@ -19,7 +19,9 @@ def make(block, **kwargs):
 
 
 @pytest.mark.parametrize(
-    "obs", [("proprio", "distances"), ("image", "proprio", "distances")], ids=["state", "image"]
+    "obs",
+    [("proprio", "distances"), ("image", "proprio", "distances"), ("proprio", "targets")],
+    ids=["state", "image", "targets"],
 )
 def test_env_checker_passes(block, obs):
     env = make(block, obs=obs, image_size=(64, 64))
@@ -38,6 +40,23 @@ def test_spaces_follow_the_prior(block):
     assert graff_env.action_space.shape == (30,)
     assert graff_env.unwrapped.dt == pytest.approx(0.01)
     assert graff_env.spec.max_episode_steps == 200
+
+
+def test_targets_stream_shows_the_delta_targets_the_actions_move(block):
+    env = make(block, obs=("proprio", "targets"), action_delta=0.05)
+    obs, _ = env.reset(seed=0)
+    unwrapped = env.unwrapped
+    low, high = unwrapped.model.actuator_ctrlrange.T
+    assert obs["targets"].shape == (30,)
+    np.testing.assert_allclose(
+        obs["targets"], 2 * (unwrapped.data.ctrl - low) / (high - low) - 1, atol=1e-6
+    )
+    action = np.zeros(30, dtype=np.float32)
+    action[3] = 1.0
+    moved, *_ = env.step(action)
+    # +1 moves the target by action_delta of its range: 0.1 on the [-1, 1] scale.
+    assert moved["targets"][3] - obs["targets"][3] == pytest.approx(0.1, abs=1e-5)
+    np.testing.assert_allclose(np.delete(moved["targets"], 3), np.delete(obs["targets"], 3), atol=1e-6)
 
 
 def test_episode_is_200_steps_and_truncates(block):

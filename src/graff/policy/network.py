@@ -17,7 +17,7 @@ from torch import nn
 
 from graff.policy.config import NETWORKS
 
-STATE_KEYS = ("proprio", "distances")
+STATE_KEYS = ("proprio", "distances", "targets")
 HIDDEN = 512
 
 

@@ -14,7 +14,10 @@ from graff.objects.asset import AssetError, ObjectAsset, check_yaw_range
 PRIORS = ("graff", "com", "none")
 """Which prior guides the policy: affordances (GRAFF), object centre of mass, or nothing."""
 
-OBS_STREAMS = ("image", "proprio", "distances")
+OBS_STREAMS = ("image", "proprio", "distances", "targets")
+"""Observation streams; the paper's are ``image``, ``proprio`` and ``distances``. ``targets``
+(the actuators' position targets) is an addition, off unless named: in ``delta`` mode the
+targets are state the other streams do not show (how hard the fingers squeeze)."""
 AFFORDANCE_SOURCES = ("ground_truth", "predicted")
 ACTION_MODES = ("delta", "absolute")
 """``delta``: each action moves the actuators' position targets by up to ``action_delta`` of
@@ -83,7 +86,7 @@ class EnvConfig:
     Attributes:
         object: object name (built-in, ``contactdb:NAME``, exported folder or mesh path),
             or a list of them (each episode samples one).
-        obs: observation streams, a subset of ``("image", "proprio", "distances")``.
+        obs: observation streams, a subset of :data:`OBS_STREAMS`.
         prior: ``"graff"`` (affordance inputs and reward), ``"com"`` or ``"none"``.
         affordance_source: ``"ground_truth"`` or ``"predicted"`` (needs ``affordance_checkpoint``).
         yaw_range_deg: (low, high) yaw range in degrees for reset, overriding each object's

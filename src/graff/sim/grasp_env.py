@@ -14,6 +14,10 @@ Observation (a Dict; streams chosen with ``obs=``):
 - ``distances``: with ``prior="graff"``, vectors from each of the M = 10 hand points to each of
   the N = 20 affordance points (M * N * 3 floats, hand-point major); otherwise the vector
   from the palm to the object's centre of mass (3 floats).
+- ``targets`` (not one of the paper's streams; only when named): the actuators' position
+  targets, each scaled to [-1, 1] over its control range (30 floats). Under ``delta``
+  actions they are part of the state: the gap between target and position sets how hard
+  each joint pushes.
 """
 
 from __future__ import annotations
@@ -246,6 +250,8 @@ class GraspEnv(gym.Env):
                 cfg.num_hand_points * cfg.num_affordance_points * 3 if cfg.uses_affordances else 3
             )
             streams["distances"] = spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
+        if "targets" in cfg.obs:
+            streams["targets"] = spaces.Box(-1.0, 1.0, (self.model.nu,), dtype=np.float32)
         return spaces.Dict(streams)
 
     # --------------------------------------------------------------- access
@@ -641,6 +647,9 @@ class GraspEnv(gym.Env):
             else:
                 vectors = state.object_com - state.hand_points[-1]
             obs["distances"] = vectors.astype(np.float32).ravel()
+        if "targets" in cfg.obs:
+            scaled = (self._target - self._ctrl_low) / self._ctrl_half_span - 1.0
+            obs["targets"] = np.clip(scaled, -1.0, 1.0).astype(np.float32)
         return obs
 
     def render_egocentric(self) -> tuple[np.ndarray, np.ndarray, CameraPose, np.ndarray]:
