@@ -33,6 +33,21 @@ def test_curve_bins_episodes_by_env_steps(tmp_path):
     assert checkpoint_within(curve, 24.0) == 128 and checkpoint_within(curve, 5.0) is None
 
 
+def test_a_run_over_several_objects_gets_a_curve_per_object(tmp_path):
+    rows = [
+        "100,0,mug,False,0,-5,10.0,0.30",
+        "120,1,apple,True,50,40,60.0,0.02",
+        "140,0,apple,False,0,-4,0.0,0.10",
+    ]
+    (tmp_path / "episodes.csv").write_text("\n".join([HEADER, *rows]) + "\n")
+    (entry,) = training_curve(tmp_path, bin_steps=200)["curve"]
+    assert entry["mean_held_steps"] == pytest.approx(70 / 3)
+    assert entry["per_object"]["mug"]["mean_held_steps"] == 10.0
+    assert entry["per_object"]["apple"]["success"] == 0.5
+    assert entry["per_object"]["apple"]["episodes"] == 2
+    assert "per_object" not in training_curve(_run(tmp_path), bin_steps=200)["curve"][0]
+
+
 def test_graff_curve_writes_json_with_its_command(tmp_path, capsys):
     (tmp_path / "run").mkdir()
     run = _run(tmp_path / "run")

@@ -116,6 +116,11 @@ def _curve(args: argparse.Namespace) -> int:
             f"{row['mean_held_steps']:8.2f} {row['episodes_holding_at_all']:8.3f} "
             f"{'-' if distance is None else f'{distance:.3f}':>7}"
         )
+        for name, mine in row.get("per_object", {}).items():
+            print(
+                f"{name[:16]:>17} {mine['episodes']:8d} {mine['success']:8.3f} "
+                f"{mine['mean_held_steps']:8.2f} {mine['episodes_holding_at_all']:8.3f}"
+            )
     if args.out is not None:
         write_json(args.out, {"command": command_line(), **result})
     return 0

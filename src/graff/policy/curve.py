@@ -2,8 +2,8 @@
 
 :func:`training_curve` bins the run's training episodes by env steps and reports, per bin,
 how often an episode succeeded (held for its last 50 steps), how many steps it held the
-object on average, how many episodes held it at all, and the final hand-affordance distance;
-with the wall-clock training time at each checkpoint, so that a checkpoint can be chosen
+object on average, how many episodes held it at all, and the final hand-affordance distance
+(per object too, for a run over several objects); with the wall-clock training time at each checkpoint, so that a checkpoint can be chosen
 by time budget.
 """
 
@@ -51,6 +51,14 @@ def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
     curve = [
         _summary((index + 1) * bin_steps, episodes) for index, episodes in sorted(bins.items())
     ]
+    objects = sorted({row["object"] for row in rows})
+    if len(objects) > 1:
+        for entry, (_, episodes) in zip(curve, sorted(bins.items()), strict=True):
+            entry["per_object"] = {
+                name: _summary(entry["steps_up_to"], mine)
+                for name in objects
+                if (mine := [e for e in episodes if e["object"] == name])
+            }
     clock = run / "training.json"
     training = read_json(clock, "training log") if clock.is_file() else {}
     return {
