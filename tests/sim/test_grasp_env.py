@@ -56,7 +56,9 @@ def test_targets_stream_shows_the_delta_targets_the_actions_move(block):
     moved, *_ = env.step(action)
     # +1 moves the target by action_delta of its range: 0.1 on the [-1, 1] scale.
     assert moved["targets"][3] - obs["targets"][3] == pytest.approx(0.1, abs=1e-5)
-    np.testing.assert_allclose(np.delete(moved["targets"], 3), np.delete(obs["targets"], 3), atol=1e-6)
+    np.testing.assert_allclose(
+        np.delete(moved["targets"], 3), np.delete(obs["targets"], 3), atol=1e-6
+    )
 
 
 def test_episode_is_200_steps_and_truncates(block):

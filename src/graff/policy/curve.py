@@ -3,8 +3,8 @@
 :func:`training_curve` bins the run's training episodes by env steps and reports, per bin,
 how often an episode succeeded (held for its last 50 steps), how many steps it held the
 object on average, how many episodes held it at all, and the final hand-affordance distance
-(per object too, for a run over several objects); with the wall-clock training time at each checkpoint, so that a checkpoint can be chosen
-by time budget.
+(per object too, for a run over several objects); with the wall-clock training time at
+each checkpoint, so that a checkpoint can be chosen by time budget.
 """
 
 from __future__ import annotations
