@@ -59,6 +59,18 @@ def test_graff_curve_writes_json_with_its_command(tmp_path, capsys):
     assert "no episodes.csv" in capsys.readouterr().err
 
 
+def test_graff_curve_plots_several_runs_and_keeps_out_to_one(tmp_path, capsys):
+    runs = []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        runs.append(str(_run(tmp_path / name)))
+    plot = tmp_path / "curves.png"
+    assert main(["curve", *runs, "--bin", "200", "--plot", str(plot)]) == 0
+    assert plot.stat().st_size > 1000
+    assert main(["curve", *runs, "--out", str(tmp_path / "c.json")]) == 2
+    assert "--out takes one RUN" in capsys.readouterr().err
+
+
 def test_episodes_a_resumed_run_did_again_are_counted_once(tmp_path):
     rows = [
         "100,0,mug,False,0,-5,0.0,0.3",

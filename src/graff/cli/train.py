@@ -90,22 +90,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "curve",
         help="a training run's learning curve (success, held steps per bin of env steps)",
         description=(
-            "Bin RUN's training episodes by env steps and print, per bin, the share that "
+            "Bin each RUN's training episodes by env steps and print, per bin, the share that "
             "succeeded, the mean held steps, the share that held the object at all and the "
             "final hand-affordance distance, with the training time at each checkpoint."
         ),
     )
-    curve.add_argument("run", type=Path, metavar="RUN")
+    curve.add_argument("runs", type=Path, nargs="+", metavar="RUN")
     curve.add_argument("--bin", type=int, default=100_000, help="env steps per bin (100000)")
-    curve.add_argument("--out", type=Path, help="write the curve as JSON (with its command)")
+    curve.add_argument(
+        "--out", type=Path, help="write the curve as JSON (with its command); one RUN only"
+    )
+    curve.add_argument(
+        "--plot", type=Path, metavar="PNG", help="draw the runs' curves side by side"
+    )
     curve.set_defaults(func=_curve)
 
 
 def _curve(args: argparse.Namespace) -> int:
     from graff.io import command_line, write_json
-    from graff.policy.curve import training_curve
+    from graff.policy.curve import plot_training_curves, training_curve
 
-    result = training_curve(args.run, args.bin)
+    if args.out is not None and len(args.runs) > 1:
+        raise ValueError("--out takes one RUN; --plot compares several")
+    results = {str(run): training_curve(run, args.bin) for run in args.runs}
+    for label, result in results.items():
+        if len(results) > 1:
+            print(label)
+        _print_curve(result)
+    if args.out is not None:
+        write_json(args.out, {"command": command_line(), **results[str(args.runs[0])]})
+    if args.plot is not None:
+        print(f"wrote {plot_training_curves(results, args.plot)}")
+    return 0
+
+
+def _print_curve(result: dict) -> None:
     print(
         f"{'steps':>8} {'episodes':>8} {'success':>8} {'held/ep':>8} {'holding':>8} {'dist m':>7}"
     )
@@ -121,9 +140,6 @@ def _curve(args: argparse.Namespace) -> int:
                 f"{name[:16]:>17} {mine['episodes']:8d} {mine['success']:8.3f} "
                 f"{mine['mean_held_steps']:8.2f} {mine['episodes_holding_at_all']:8.3f}"
             )
-    if args.out is not None:
-        write_json(args.out, {"command": command_line(), **result})
-    return 0
 
 
 def _export(args: argparse.Namespace) -> int:

@@ -86,6 +86,41 @@ def _summary(steps_up_to: int, episodes: list[dict[str, str]]) -> dict[str, Any]
     }
 
 
+CURVE_PANELS = {
+    "mean_held_steps": "held steps per training episode",
+    "success": "training episodes held to the end",
+    "mean_final_affordance_distance_m": "final hand-affordance distance (m)",
+}
+"""What :func:`plot_training_curves` draws, one panel per curve field."""
+
+
+def plot_training_curves(curves: dict[str, dict[str, Any]], path: str | Path) -> Path:
+    """One line per run (``label -> training_curve(...)``) in each of :data:`CURVE_PANELS`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(13, 3.6))
+    for ax, (field_name, label) in zip(axes, CURVE_PANELS.items(), strict=True):
+        for run_label, curve in curves.items():
+            points = [(e["steps_up_to"], e[field_name]) for e in curve["curve"]]
+            points = [(s, v) for s, v in points if v is not None]
+            if points:
+                steps, values = zip(*points, strict=True)
+                ax.plot(steps, values, label=run_label)
+        ax.set_xlabel(f"env steps (bins of {next(iter(curves.values()))['bin_steps']:,})")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def checkpoint_within(curve: dict[str, Any], seconds: float) -> int | None:
     """The step of the last checkpoint saved within ``seconds`` of training (None: none)."""
     steps = [int(s) for s, t in curve["checkpoint_seconds"].items() if t <= seconds]
