@@ -227,10 +227,8 @@ def training_benchmark(
     obs: tuple[str, ...] = STATE_OBS,
     object_name: str = "mug",
     updates: int = 4,
-    update_threads: int | None = None,
 ) -> dict[str, Any]:
-    """Env steps/s inside PPO against the vectorised envs alone, same workers
-    (``update_threads``: :attr:`PPOConfig.update_threads`, None: the preset's).
+    """Env steps/s inside PPO against the vectorised envs alone, same workers.
 
     The two alternate, one PPO update's worth of steps at a time, so that load on the
     machine hits both alike (each has its own vectorised envs; the idle one's workers wait).
@@ -240,16 +238,9 @@ def training_benchmark(
     from stable_baselines3.common.logger import Logger
 
     from graff.policy.config import TrainConfig
-    from graff.policy.train import (
-        make_vec_env,
-        normalize_observations,
-        ppo_kwargs,
-        use_update_threads,
-    )
+    from graff.policy.train import make_vec_env, normalize_observations, ppo_kwargs
 
     config = TrainConfig.from_preset(preset, objects=(object_name,), obs=tuple(obs))
-    if update_threads is not None:
-        config = config.with_ppo(update_threads=update_threads)
     per_update = config.ppo.n_steps * config.ppo.n_envs
     alone = make_vec_env(config)
     alone.reset()
@@ -264,7 +255,6 @@ def training_benchmark(
         **ppo_kwargs(config, run=None),
     )
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
-    use_update_threads(model, config.ppo)
     elapsed = {"env": 0.0, "training": 0.0}
     try:
         model.learn(per_update)  # warm-up update
@@ -292,7 +282,6 @@ def training_benchmark(
         "envs": config.ppo.n_envs,
         "workers": config.ppo.workers,
         "torch_threads": torch.get_num_threads(),
-        "update_threads": config.ppo.update_threads or config.ppo.torch_threads,
         "updates": updates,
         "env_steps_per_s": env_rate_,
         "training_steps_per_s": train_rate,
@@ -304,8 +293,7 @@ def format_training(r: dict[str, Any]) -> str:
     return "\n".join(
         [
             f"envs: {r['envs']} over {r['workers']} workers, obs: {' '.join(r['obs'])}, "
-            f"preset: {r['preset']}, learner threads: {r['torch_threads']} "
-            f"(updates: {r.get('update_threads', r['torch_threads'])})",
+            f"preset: {r['preset']}",
             f"vectorised env alone : {r['env_steps_per_s']:8.0f} steps/s",
             f"PPO training         : {r['training_steps_per_s']:8.0f} steps/s",
             f"learning overhead    : {100 * r['learning_overhead']:5.1f} %  (target <= 40 %)",
@@ -319,7 +307,6 @@ def run(
     steps: int = 3000,
     object_name: str = "mug",
     preset: str = "cpu",
-    update_threads: int | None = None,
 ) -> dict[str, Any]:
     """Run the chosen benchmarks; returns their results and the package versions."""
     from graff.io import versions
@@ -331,9 +318,7 @@ def run(
         )
     results: dict[str, Any] = {"versions": versions()}
     if "training" in which:
-        results["training"] = training_benchmark(
-            preset, STATE_OBS, object_name, update_threads=update_threads
-        )
+        results["training"] = training_benchmark(preset, STATE_OBS, object_name)
     if "env" in which:
         results["env"] = env_benchmark(steps, object_name)
     return results
@@ -353,12 +338,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--steps", type=int, default=3000, help="env steps per rate (3000)")
     parser.add_argument("--object", default="mug")
     parser.add_argument("--preset", default="cpu", help="PPO preset of the training benchmark")
-    parser.add_argument(
-        "--update-threads",
-        type=int,
-        metavar="N",
-        help="threads of PPO's gradient updates in the training benchmark (the preset's)",
-    )
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--out", type=Path, metavar="FILE.json", help="also write them here")
     parser.set_defaults(func=_main)
@@ -371,7 +350,7 @@ def _main(args: argparse.Namespace) -> int:
         raise ValueError(f"--steps must be >= 100, got {args.steps}")
     results = {
         "command": command_line(),
-        **run(tuple(args.only), args.steps, args.object, args.preset, args.update_threads),
+        **run(tuple(args.only), args.steps, args.object, args.preset),
     }
     if args.out:
         write_json(args.out, results)

@@ -88,9 +88,6 @@ class PPOConfig:
     """CPU threads of the learner. One keeps results identical across machines (the thread
     count changes floating-point summation order) and, on a few-core machine, keeps the
     learner's spinning threads off the cores the env workers need (README, Performance)."""
-    update_threads: int | None = None
-    """CPU threads of the gradient updates (None: ``torch_threads``). The env workers wait
-    while PPO updates, so their cores are free then; the rollouts keep ``torch_threads``."""
 
     def __post_init__(self) -> None:
         positive = ("n_envs", "n_steps", "n_minibatches", "n_epochs", "checkpoint_every")
@@ -102,10 +99,6 @@ class PPOConfig:
             raise TrainConfigError(
                 f"total_steps must be a non-negative integer, got {self.total_steps!r}"
             )
-        for name in ("torch_threads", "update_threads"):
-            value = getattr(self, name)
-            if value is not None and not (isinstance(value, int) and value > 0):
-                raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
         if self.network not in NETWORKS:
             allowed = ", ".join(NETWORKS)
             raise TrainConfigError(f"unknown network {self.network!r}; allowed: {allowed}")

@@ -40,7 +40,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from graff.io import atomic_write, command_line, read_json, write_json
 from graff.io import versions as package_versions
-from graff.policy.config import PPOConfig, TrainConfig, TrainConfigError, env_options
+from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import WorkerPoolVecEnv
@@ -468,28 +468,10 @@ def _restore_envs(model: PPO, venv: VecNormalize, envs: list[dict] | None) -> No
         model._last_episode_starts = np.ones(inner.num_envs, dtype=bool)
 
 
-def use_update_threads(model: PPO, ppo: PPOConfig) -> None:
-    """Make ``model``'s gradient updates run on ``ppo.update_threads`` CPU threads (the
-    rollouts keep ``ppo.torch_threads``)."""
-    if ppo.update_threads is None or ppo.update_threads == ppo.torch_threads:
-        return
-    update = model.train
-
-    def train_on_update_threads() -> None:
-        torch.set_num_threads(cast(int, ppo.update_threads))
-        try:
-            update()
-        finally:
-            torch.set_num_threads(ppo.torch_threads)
-
-    model.train = train_on_update_threads  # type: ignore[method-assign]
-
-
 def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: bool) -> Path:
     """Run ``model.learn`` to ``config``'s total steps with graff's callbacks; save the policy."""
     remaining = config.ppo.total_steps - model.num_timesteps
     torch.set_num_threads(config.ppo.torch_threads)
-    use_update_threads(model, config.ppo)
     clock = TrainingClock(run, model.num_timesteps)
     callbacks = CallbackList(
         [
