@@ -25,6 +25,7 @@ def outcome(success=True, stable=True, functional=True, distance=0.03):
         stable=stable,
         functional=functional,
         held_steps=200 if success else 0,
+        total_held_steps=200 if success else 0,
         affordance_distance=distance,
         return_=1.0,
         unstable=False,
@@ -102,5 +103,7 @@ def test_mean_over_objects_leaves_unmeasured_functionality_out():
     assert metrics.mean_metrics([failed]).functionality is None
     assert set(mean.as_dict()) == {
         "episodes", "success", "stability", "functionality", "functional_grasps",
-        "final_affordance_distance", "unstable",
+        "final_affordance_distance", "unstable", "mean_held_steps", "holding_at_all",
     }  # fmt: skip
+    assert measured.mean_held_steps == 200 and measured.holding_at_all == 1.0
+    assert mean.mean_held_steps == 100 and mean.holding_at_all == 0.5

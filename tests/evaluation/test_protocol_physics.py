@@ -95,6 +95,7 @@ def test_an_object_dropped_after_30_held_steps_fails_success(block_env):
     assert policy.held >= 30, "the expert never held the object: the case did not happen"
     assert not outcome.success and not outcome.stable and not outcome.functional
     assert outcome.held_steps == 0
+    assert outcome.total_held_steps >= 30  # progress short of success is still counted
 
 
 def test_a_force_that_knocks_the_object_out_fails_stability(block_env):

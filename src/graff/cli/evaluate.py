@@ -208,10 +208,14 @@ def print_table(results: list[dict[str, Any]]) -> None:
                     f"{row['stability']:9.2f} {_cell(row['functionality'], 8)}"
                 )
             continue
-        print(f"{'object':<20} {'success':>8} {'stability':>9} {'function':>8} {'aff dist':>8}")
+        print(
+            f"{'object':<20} {'success':>8} {'stability':>9} {'function':>8} {'aff dist':>8} "
+            f"{'held/ep':>8} {'holding':>8}"
+        )
         rows = {**result["per_object"], "MEAN": result["mean"]}
         for name, row in rows.items():
             print(
                 f"{name:<20} {row['success']:8.2f} {row['stability']:9.2f} "
-                f"{_cell(row['functionality'], 8)} {row['final_affordance_distance']:8.3f}"
+                f"{_cell(row['functionality'], 8)} {row['final_affordance_distance']:8.3f} "
+                f"{row['mean_held_steps']:8.1f} {row['holding_at_all']:8.2f}"
             )

@@ -50,6 +50,8 @@ class EpisodeOutcome:
     functional: bool
     held_steps: int
     """Consecutive held steps at the end of the episode."""
+    total_held_steps: int
+    """Steps the object was held anywhere in the episode (progress short of success)."""
     affordance_distance: float
     return_: float
     unstable: bool
@@ -67,7 +69,9 @@ class GraspMetrics:
     ``success`` and ``stability`` are shares of all episodes; ``functionality`` is the share
     of successful grasps that are functional (None, not measured, when none succeeded), and
     ``functional_grasps`` the share of all episodes that are functional grasps; ``unstable``
-    the share of episodes a simulation instability ended.
+    the share of episodes a simulation instability ended. ``mean_held_steps`` (steps held
+    anywhere in an episode) and ``holding_at_all`` (the share of episodes that held the
+    object at some step) show progress short of success.
     """
 
     episodes: int
@@ -77,6 +81,8 @@ class GraspMetrics:
     functional_grasps: float
     final_affordance_distance: float
     unstable: float
+    mean_held_steps: float
+    holding_at_all: float
 
     def as_dict(self) -> dict[str, float | None]:
         """The JSON form (the ``per_object`` and ``mean`` rows of ``--json``)."""
@@ -98,6 +104,8 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         functional_grasps=functional / n,
         final_affordance_distance=_nanmean([o.affordance_distance for o in outcomes]),
         unstable=sum(o.unstable for o in outcomes) / n,
+        mean_held_steps=sum(o.total_held_steps for o in outcomes) / n,
+        holding_at_all=sum(o.total_held_steps > 0 for o in outcomes) / n,
     )
 
 
@@ -115,6 +123,8 @@ def mean_metrics(rows: Sequence[GraspMetrics]) -> GraspMetrics:
         functional_grasps=float(np.mean([r.functional_grasps for r in rows])),
         final_affordance_distance=_nanmean([r.final_affordance_distance for r in rows]),
         unstable=float(np.mean([r.unstable for r in rows])),
+        mean_held_steps=float(np.mean([r.mean_held_steps for r in rows])),
+        holding_at_all=float(np.mean([r.holding_at_all for r in rows])),
     )
 
 

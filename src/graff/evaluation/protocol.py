@@ -139,6 +139,7 @@ def run_episode(
             success, info["affordance_distance"], config.functional_threshold
         ),
         held_steps=streak,
+        total_held_steps=sum(held),
         affordance_distance=float(info["affordance_distance"]),
         return_=total,
         unstable=bool(info["unstable"]),
