@@ -104,7 +104,10 @@ def plot_training_curves(curves: dict[str, dict[str, Any]], path: str | Path) ->
     fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(13, 3.6))
     for ax, (field_name, label) in zip(axes, CURVE_PANELS.items(), strict=True):
         for run_label, curve in curves.items():
-            points = [(e["steps_up_to"], e[field_name]) for e in curve["curve"]]
+            entries = curve["curve"]
+            if len(entries) > 1 and entries[-1]["episodes"] < entries[-2]["episodes"] / 2:
+                entries = entries[:-1]  # a run stopped early in its last bin: too few episodes
+            points = [(e["steps_up_to"], e[field_name]) for e in entries]
             points = [(s, v) for s, v in points if v is not None]
             if points:
                 steps, values = zip(*points, strict=True)
