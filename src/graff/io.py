@@ -39,6 +39,15 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     return path
 
 
+def save_png(fig: Any, path: str | Path, dpi: int = 120) -> Path:
+    """Save a matplotlib figure as PNG atomically (parent folders made), then close it."""
+    path = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
 def write_json(path: str | Path, obj: Any) -> Path:
     """Write JSON atomically (indented, numpy scalars converted)."""
     text = json.dumps(obj, indent=2, default=_to_builtin)

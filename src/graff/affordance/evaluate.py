@@ -16,6 +16,7 @@ import numpy as np
 
 from graff.affordance.model import Predictor, iou
 from graff.affordance.storage import SplitData, load_split
+from graff.io import save_png
 
 
 def score(preds: np.ndarray, data: SplitData) -> dict:
@@ -109,11 +110,7 @@ def save_figure(
             ax.imshow(picture)
             ax.set_title(title, fontsize=7)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=110)
 
 
 def _overlay(image: np.ndarray, mask: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:

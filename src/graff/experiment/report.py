@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from graff.io import atomic_write, read_json
+from graff.io import atomic_write, read_json, save_png
 
 logger = logging.getLogger(__name__)
 
@@ -202,9 +202,7 @@ def plot_robustness(rows: list[dict[str, Any]], method: str, path: Path) -> Path
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 # ------------------------------------------------------------------- videos

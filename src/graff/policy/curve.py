@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from graff.io import read_json
+from graff.io import read_json, save_png
 
 
 def episode_rows(path: str | Path, upto: int | None = None) -> list[dict[str, str]]:
@@ -117,11 +117,7 @@ def plot_training_curves(curves: dict[str, dict[str, Any]], path: str | Path) ->
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def checkpoint_within(curve: dict[str, Any], seconds: float) -> int | None:
