@@ -305,9 +305,12 @@ class GraspEnv(gym.Env):
         if self.config.action_mode == "delta":
             action = (ctrl - self._target) / self._delta_span
         else:
-            span = self._ctrl_high - self._ctrl_low
-            action = 2.0 * (ctrl - self._ctrl_low) / span - 1.0
+            action = self._unit_ctrl(ctrl)
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def _unit_ctrl(self, ctrl: np.ndarray) -> np.ndarray:
+        """Controls scaled to [-1, 1] over each actuator's control range."""
+        return (ctrl - self._ctrl_low) / self._ctrl_half_span - 1.0
 
     def ctrl_for_action(self, action: np.ndarray) -> np.ndarray:
         """The actuator controls an action in [-1, 1] commands (the targets, in ``delta`` mode
@@ -648,8 +651,7 @@ class GraspEnv(gym.Env):
                 vectors = state.object_com - state.hand_points[-1]
             obs["distances"] = vectors.astype(np.float32).ravel()
         if "targets" in cfg.obs:
-            scaled = (self._target - self._ctrl_low) / self._ctrl_half_span - 1.0
-            obs["targets"] = np.clip(scaled, -1.0, 1.0).astype(np.float32)
+            obs["targets"] = np.clip(self._unit_ctrl(self._target), -1.0, 1.0).astype(np.float32)
         return obs
 
     def render_egocentric(self) -> tuple[np.ndarray, np.ndarray, CameraPose, np.ndarray]:
