@@ -21,7 +21,7 @@ import graff  # noqa: F401
 from graff.policy.agent import PolicyMismatchError, TrainedPolicy
 from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.network import GraffExtractor
-from graff.policy.train import latest_checkpoint, resume, train
+from graff.policy.train import EpisodeStats, latest_checkpoint, resume, train
 
 STATE = ("proprio", "distances")
 
@@ -135,7 +135,21 @@ def test_training_writes_checkpoints_config_and_logs(smoke_run):
     assert model.name == "step_000000000192.zip" and state.is_file()
     assert (smoke_run / "model.zip").is_file() and (smoke_run / "normalizer.pkl").is_file()
     assert any((smoke_run / "tb").rglob("events.out.tfevents.*"))
-    assert (smoke_run / "episodes.csv").read_text().startswith("timesteps,env,object,success")
+    assert (smoke_run / "episodes.csv").read_text().startswith("timesteps,env,object,yaw,success")
+
+
+def test_episode_stats_record_the_start_yaw_and_the_held_streak():
+    env = EpisodeStats(gym.make("graff/Grasp-v0", object="mug", obs=STATE, max_episode_steps=3))
+    env.reset(seed=0, options={"yaw": 200.0})
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    infos = [env.step(zero)[4] for _ in range(3)]
+    stats = infos[-1]["episode_stats"]
+    assert "episode_stats" not in infos[0]
+    assert stats["yaw"] == 200.0 and stats["object"] == "mug" and stats["length"] == 3
+    assert stats["held_steps"] == 0 and stats["success"] is False
+    env.reset(seed=1)
+    low, high = env.unwrapped.yaw_range
+    assert low <= env._yaw <= high and env._yaw != 200.0
 
 
 def test_saved_policy_loads_and_acts_in_a_fresh_process(smoke_run):

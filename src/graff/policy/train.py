@@ -53,6 +53,7 @@ EPISODE_FIELDS = (
     "timesteps",
     "env",
     "object",
+    "yaw",
     "success",
     "held_steps",
     "return",
@@ -64,14 +65,17 @@ EPISODE_FIELDS = (
 
 
 class EpisodeStats(gym.Wrapper):
-    """Adds ``info["episode_stats"]`` at the end of each episode: success and term sums."""
+    """Adds ``info["episode_stats"]`` at the end of each episode: its start yaw, success and
+    term sums."""
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self._held: list[bool] = []
         self._terms = dict.fromkeys(REWARD_FIELDS, 0.0)
         self._return = 0.0
         self._length = 0
-        return self.env.reset(**kwargs)
+        obs, info = self.env.reset(**kwargs)
+        self._yaw = float(info["yaw"])
+        return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -83,6 +87,7 @@ class EpisodeStats(gym.Wrapper):
         if terminated or truncated:
             info["episode_stats"] = {
                 "object": info["object"],
+                "yaw": self._yaw,
                 "success": task.episode_success(self._held) and not info["unstable"],
                 "held_steps": task.held_streak(self._held),
                 "return": self._return,
