@@ -19,12 +19,18 @@ def test_results_doc_shows_each_file_with_its_command(tmp_path):
     }
     (results / "graff_mug.json").write_text(json.dumps(evaluation))
     (results / "bench.json").write_text(json.dumps({"command": "graff bench", "env": {"raw": 1.5}}))
+    bins = [{"yaw_low": 180.0, "yaw_high": 270.0, "success": 0.9},
+            {"yaw_low": 270.0, "yaw_high": 360.0, "success": None}]  # fmt: skip
+    by_yaw = {"command": "graff yaws e.csv", "tables": {"policy": {"object": "mug", "bins": bins}}}
+    (results / "by_yaw.json").write_text(json.dumps(by_yaw))
     out = tmp_path / "results.md"
     assert main(["results", "--results", str(results), "--out", str(out)]) == 0
     text = out.read_text()
     assert "## graff_mug" in text and "`graff evaluate runs/g --episodes 100 --out x`" in text
     assert "| mug | 100 | 83 | 50 | - |" in text
     assert "## bench" in text and "| raw | 1.5 |" in text
+    assert "| start yaw ° | policy: success % |" in text
+    assert "| 180-270 | 90 |" in text and "| 270-360 | - |" in text
 
 
 def test_no_results_is_an_error(tmp_path, capsys):

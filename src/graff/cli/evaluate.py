@@ -39,7 +39,69 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--no-progress", action="store_true")
     parser.set_defaults(func=_evaluate)
+    register_yaws(subparsers)
     register_experiment(subparsers)
+
+
+def register_yaws(subparsers: argparse._SubParsersAction) -> None:
+    yaws = subparsers.add_parser(
+        "yaws",
+        help="success against start yaw, from evaluation, expert or training episodes",
+        description=(
+            "Bin the episodes of each TABLE (an episodes.csv, or a folder holding one: "
+            "graff evaluate --out, graff expert run --out, a training run) by their start yaw "
+            "and print the success rate and mean held streak per bin."
+        ),
+    )
+    yaws.add_argument("tables", type=Path, nargs="+", metavar="TABLE")
+    yaws.add_argument("--object", help="the object, where a table holds several")
+    yaws.add_argument("--bins", type=int, default=10, help="yaw bins (10)")
+    yaws.add_argument(
+        "--range", type=float, nargs=2, metavar=("LOW", "HIGH"),
+        help="yaw range in degrees (default: the yaws' span, rounded out to 10)",
+    )  # fmt: skip
+    yaws.add_argument(
+        "--after", type=int, metavar="STEPS", help="training tables: episodes after STEPS only"
+    )
+    yaws.add_argument("--labels", nargs="+", help="one label per TABLE (default: folder names)")
+    yaws.add_argument("--plot", type=Path, metavar="PNG", help="draw success against yaw")
+    yaws.add_argument("--out", type=Path, help="write the tables as JSON (with the command)")
+    yaws.set_defaults(func=_yaws)
+
+
+def _yaws(args: argparse.Namespace) -> int:
+    from graff.evaluation.yaws import plot_success_by_yaw, read_episodes, success_by_yaw
+    from graff.io import command_line, write_json
+
+    labels = args.labels or [_table_label(path) for path in args.tables]
+    if len(labels) != len(args.tables):
+        raise ValueError(f"{len(labels)} labels for {len(args.tables)} tables")
+    yaw_range = tuple(args.range) if args.range else None
+    tables = {
+        label: success_by_yaw(
+            read_episodes(path, after=args.after), args.bins, yaw_range, args.object
+        )
+        for label, path in zip(labels, args.tables, strict=True)
+    }
+    for label, table in tables.items():
+        print(f"{label}: {table['object']}, {table['episodes']} episodes")
+        print(f"{'yaw':>15} {'episodes':>8} {'success':>8} {'held':>7}")
+        for b in table["bins"]:
+            success = "-" if b["success"] is None else f"{b['success']:.2f}"
+            held = "-" if b["mean_held_steps"] is None else f"{b['mean_held_steps']:.1f}"
+            print(
+                f"{b['yaw_low']:6.1f}-{b['yaw_high']:6.1f}° {b['episodes']:8d} "
+                f"{success:>8} {held:>7}"
+            )
+    if args.out is not None:
+        write_json(args.out, {"command": command_line(), "tables": tables})
+    if args.plot is not None:
+        print(f"wrote {plot_success_by_yaw(tables, args.plot)}")
+    return 0
+
+
+def _table_label(path: Path) -> str:
+    return path.name if path.is_dir() else path.parent.name or path.stem
 
 
 EVAL_FIELDS = (

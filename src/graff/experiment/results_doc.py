@@ -59,6 +59,24 @@ def _per_category_table(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _by_yaw_tables(result: dict[str, Any]) -> list[str]:
+    """``graff yaws``: success per bin of start yaw, one column per table."""
+    tables = result["tables"]
+    labels = list(tables)
+    bins = next(iter(tables.values()))["bins"]
+    lines = [
+        "| start yaw ° | " + " | ".join(f"{label}: success %" for label in labels) + " |",
+        "|---|" + "---|" * len(labels),
+    ]
+    for index, b in enumerate(bins):
+        cells = [
+            _percent(t["bins"][index]["success"]) if index < len(t["bins"]) else "-"
+            for t in tables.values()
+        ]
+        lines.append(f"| {b['yaw_low']:.0f}-{b['yaw_high']:.0f} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _scalars(result: dict[str, Any]) -> list[str]:
     lines = ["| quantity | value |", "|---|---|"]
     for key, value in result.items():
@@ -80,10 +98,12 @@ def render_result(name: str, result: dict[str, Any]) -> list[str]:
         lines += _per_object_table(result)
     if "per_category" in result:
         lines += _per_category_table(result)
+    if "tables" in result:
+        lines += _by_yaw_tables(result)
     for key in ("env", "training"):  # graff bench
         if isinstance(result.get(key), dict):
             lines += [f"**{key}**", "", *_scalars(result[key]), ""]
-    if not any(k in result for k in ("per_object", "per_category", "env", "training")):
+    if not any(k in result for k in ("per_object", "per_category", "tables", "env", "training")):
         lines += _scalars(result)
     return [*lines, ""]
 
