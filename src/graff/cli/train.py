@@ -103,6 +103,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     curve.add_argument(
         "--plot", type=Path, metavar="PNG", help="draw the runs' curves side by side"
     )
+    curve.add_argument(
+        "--evaluate", type=int, metavar="EPISODES",
+        help="also evaluate every checkpoint with EPISODES deterministic episodes per object "
+        "(cached in RUN/evaluations/) and report the env steps to 30 %% success",
+    )  # fmt: skip
+    curve.add_argument("--eval-seed", type=int, default=0, help="evaluation seed (0)")
+    curve.add_argument("--no-progress", action="store_true", help="no progress bar")
     curve.set_defaults(func=_curve)
 
 
@@ -113,6 +120,8 @@ def _curve(args: argparse.Namespace) -> int:
     if args.out is not None and len(args.runs) > 1:
         raise ValueError("--out takes one RUN; --plot compares several")
     results = {str(run): training_curve(run, args.bin) for run in args.runs}
+    if args.evaluate is not None:
+        _add_evaluations(results, args)
     for label, result in results.items():
         if len(results) > 1:
             print(label)
@@ -122,6 +131,20 @@ def _curve(args: argparse.Namespace) -> int:
     if args.plot is not None:
         print(f"wrote {plot_training_curves(results, args.plot)}")
     return 0
+
+
+def _add_evaluations(results: dict[str, dict], args: argparse.Namespace) -> None:
+    """Each run's checkpoint evaluations and its env steps to the report's success level."""
+    from graff.evaluation.protocol import EvalConfig
+    from graff.experiment.checkpoint_eval import evaluate_checkpoints, steps_to_success
+    from graff.experiment.report import SUCCESS_LEVEL
+
+    config = EvalConfig(episodes=args.evaluate, seed=args.eval_seed)
+    for run, result in results.items():
+        evaluations = evaluate_checkpoints(run, config, progress=not args.no_progress)
+        result["evaluations"] = {str(step): row for step, row in evaluations.items()}
+        key = f"steps_to_{100 * SUCCESS_LEVEL:.0f}pct_success"
+        result[key] = steps_to_success(evaluations, SUCCESS_LEVEL)
 
 
 def _print_curve(result: dict) -> None:
@@ -140,6 +163,16 @@ def _print_curve(result: dict) -> None:
                 f"{name[:16]:>17} {mine['episodes']:8d} {mine['success']:8.3f} "
                 f"{mine['mean_held_steps']:8.2f} {mine['episodes_holding_at_all']:8.3f}"
             )
+    if "evaluations" in result:
+        print(f"{'checkpoint':>10} {'episodes':>8} {'success':>8} {'stability':>9} {'held/ep':>8}")
+        for step, row in result["evaluations"].items():
+            print(
+                f"{int(step) / 1e6:9.2f}M {row['episodes']:8d} {row['success']:8.2f} "
+                f"{row['stability']:9.2f} {row['mean_held_steps']:8.1f}"
+            )
+        for key, value in result.items():
+            if key.startswith("steps_to_"):
+                print(f"{key}: {'not reached' if value is None else f'{value:,}'}")
 
 
 def _export(args: argparse.Namespace) -> int:

@@ -95,14 +95,18 @@ CURVE_PANELS = {
 
 
 def plot_training_curves(curves: dict[str, dict[str, Any]], path: str | Path) -> Path:
-    """One line per run (``label -> training_curve(...)``) in each of :data:`CURVE_PANELS`."""
+    """One line per run (``label -> training_curve(...)``) in each of :data:`CURVE_PANELS`,
+    and a panel of evaluation success where curves carry ``evaluations`` (env steps as
+    strings -> metrics, as ``graff curve --evaluate`` adds them)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(13, 3.6))
-    for ax, (field_name, label) in zip(axes, CURVE_PANELS.items(), strict=True):
+    evaluated = [c for c in curves.values() if c.get("evaluations")]
+    panels = len(CURVE_PANELS) + bool(evaluated)
+    fig, axes = plt.subplots(1, panels, figsize=(4.4 * panels, 3.6))
+    for ax, (field_name, label) in zip(axes, CURVE_PANELS.items(), strict=False):
         for run_label, curve in curves.items():
             entries = curve["curve"]
             if len(entries) > 1 and entries[-1]["episodes"] < entries[-2]["episodes"] / 2:
@@ -115,7 +119,26 @@ def plot_training_curves(curves: dict[str, dict[str, Any]], path: str | Path) ->
         ax.set_xlabel(f"env steps (bins of {next(iter(curves.values()))['bin_steps']:,})")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    if evaluated:
+        ax = axes[-1]
+        for run_label, curve in curves.items():
+            evaluations = sorted((int(s), row) for s, row in curve.get("evaluations", {}).items())
+            if evaluations:
+                ax.plot(
+                    [s for s, _ in evaluations],
+                    [row["success"] for _, row in evaluations],
+                    marker="o",
+                    label=run_label,
+                )
+        episodes = sorted({row["episodes"] for c in evaluated for row in c["evaluations"].values()})
+        ax.set_xlabel("env steps (checkpoints)")
+        ax.set_ylabel(f"evaluation success ({'/'.join(map(str, episodes))} episodes)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+    for ax in axes:  # the legend on the first panel with lines
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+            break
     fig.tight_layout()
     return save_png(fig, path)
 

@@ -1,0 +1,74 @@
+"""Evaluation success against env steps: every checkpoint of a run through the protocol.
+
+Training success (``graff curve``) is measured on the stochastic policy while it learns;
+the paper's curves and its sample-efficiency figure (env steps to 30 % success) are about
+the policy itself. :func:`evaluate_checkpoints` runs the evaluation protocol on each saved
+checkpoint of a run (deterministic actions, yaws spread evenly over each object's range)
+and caches each result in the run's ``evaluations/`` folder, so a curve can be redrawn, or
+extended as the run goes on, without evaluating a checkpoint twice.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from graff.evaluation.protocol import EvalConfig, evaluate
+from graff.experiment.policies import policy_factory
+from graff.io import read_json, write_json
+
+CHECKPOINT_NAME = re.compile(r"step_(\d+)\.zip")
+
+
+def run_checkpoints(run: str | Path) -> list[tuple[int, Path]]:
+    """A run's saved checkpoints as (env steps, path), in step order."""
+    folder = Path(run) / "checkpoints"
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{run}: no checkpoints/ folder (not a training run?)")
+    found = [
+        (int(match.group(1)), path)
+        for path in folder.glob("step_*.zip")
+        if (match := CHECKPOINT_NAME.fullmatch(path.name))
+    ]
+    return sorted(found)
+
+
+def evaluate_checkpoints(
+    run: str | Path,
+    config: EvalConfig,
+    objects: list[str] | None = None,
+    progress: bool = False,
+) -> dict[int, dict[str, Any]]:
+    """The protocol's mean metrics for each checkpoint of ``run`` (env steps -> metrics).
+
+    Objects default to the run's training objects. Results are cached in
+    ``RUN/evaluations/`` under a name holding the step, the episode count and the seed; a
+    cached file made with other settings is evaluated again.
+    """
+    run = Path(run)
+    cache = run / "evaluations"
+    results: dict[int, dict[str, Any]] = {}
+    for step, checkpoint in run_checkpoints(run):
+        path = cache / f"step_{step:012d}_{config.episodes}ep_seed{config.seed}.json"
+        settings = {"config": asdict(config), "objects": objects}
+        if path.is_file():
+            saved = read_json(path, "checkpoint evaluation")
+            if {k: saved.get(k) for k in settings} == settings:
+                results[step] = saved["mean"]
+                continue
+        make_policy, trained = policy_factory(str(checkpoint))
+        names = objects or list(trained.get("object", ["mug"]))
+        evaluation = evaluate(make_policy, names, trained, config, progress)
+        result = evaluation.to_json()
+        write_json(path, {**settings, "checkpoint": str(checkpoint), "mean": result["mean"],
+                          "per_object": result["per_object"]})  # fmt: skip
+        results[step] = result["mean"]
+    return results
+
+
+def steps_to_success(evaluations: dict[int, dict[str, Any]], level: float) -> int | None:
+    """The env steps of the first checkpoint whose evaluation success reaches ``level``."""
+    reached = [step for step, row in sorted(evaluations.items()) if row["success"] >= level]
+    return reached[0] if reached else None
