@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import pytest
 
@@ -34,7 +35,8 @@ def test_steps_to_success_is_the_first_checkpoint_at_the_level():
     assert steps_to_success(evaluations, 0.5) is None
 
 
-def test_every_checkpoint_is_evaluated_once_and_cached(run):
+def test_every_checkpoint_is_evaluated_once_and_cached(run, tmp_path):
+    run = shutil.copytree(run, tmp_path / "run")  # its checkpoints get spoilt below
     steps = [step for step, _ in run_checkpoints(run)]
     assert steps == [64, 128]
     config = EvalConfig(episodes=1, stability=False)
@@ -47,18 +49,13 @@ def test_every_checkpoint_is_evaluated_once_and_cached(run):
         evaluate_checkpoints(run, EvalConfig(episodes=2, stability=False))
 
 
-def test_curve_cli_reports_evaluations_and_steps_to_thirty_percent(tmp_path, capsys):
-    run = tmp_path / "run"
-    config = TrainConfig.from_preset(
-        "smoke", objects=("mug",), obs=("proprio", "distances"), ppo_n_envs=1,
-        ppo_n_steps=64, ppo_total_steps=64, ppo_checkpoint_every=64,
-    )  # fmt: skip
-    train(config, run, progress=False)
+def test_curve_cli_reports_evaluations_and_steps_to_thirty_percent(run, tmp_path, capsys):
     out = tmp_path / "curve.json"
     argv = ["curve", str(run), "--evaluate", "1", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     saved = json.loads(out.read_text())
-    assert list(saved["evaluations"]) == ["64"] and saved["evaluations"]["64"]["episodes"] == 1
+    assert list(saved["evaluations"]) == ["64", "128"]
+    assert saved["evaluations"]["64"]["episodes"] == 1
     assert "steps_to_30pct_success" in saved  # an untrained policy: None
     assert saved["steps_to_30pct_success"] is None
     assert "steps_to_30pct_success: not reached" in capsys.readouterr().out
