@@ -18,8 +18,11 @@ def _run(tmp_path):
         "260,1,mug,False,0,-3,0.0,nan",
     ]
     (tmp_path / "episodes.csv").write_text("\n".join([HEADER, *rows]) + "\n")
-    training = {"steps": 300, "seconds": 30.0, "checkpoints": {"128": 12.0, "256": 25.0}}
+    sessions = [{"command": "graff train --seed 3", "start_step": 0, "end_step": 300}]
+    training = {"steps": 300, "seconds": 30.0, "checkpoints": {"128": 12.0, "256": 25.0},
+                "sessions": sessions}  # fmt: skip
     (tmp_path / "training.json").write_text(json.dumps(training))
+    (tmp_path / "config.json").write_text(json.dumps({"seed": 3}))
     return tmp_path
 
 
@@ -31,6 +34,7 @@ def test_curve_bins_episodes_by_env_steps(tmp_path):
     assert first["mean_final_affordance_distance_m"] == pytest.approx(0.2)
     assert second["success"] == 0.5 and second["mean_final_affordance_distance_m"] == 0.02
     assert checkpoint_within(curve, 24.0) == 128 and checkpoint_within(curve, 5.0) is None
+    assert curve["seed"] == 3 and curve["training_sessions"][0]["command"] == "graff train --seed 3"
 
 
 def test_a_run_over_several_objects_gets_a_curve_per_object(tmp_path):

@@ -37,7 +37,8 @@ def episode_rows(path: str | Path, upto: int | None = None) -> list[dict[str, st
 
 
 def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
-    """Per ``bin_steps`` of env steps: episodes, success, held steps; checkpoint times."""
+    """Per ``bin_steps`` of env steps: episodes, success, held steps; checkpoint times, and
+    the run's seed and training sessions (each session's command and steps)."""
     if bin_steps < 1:
         raise ValueError(f"bin_steps must be a positive integer, got {bin_steps}")
     run = Path(run)
@@ -61,12 +62,16 @@ def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
             }
     clock = run / "training.json"
     training = read_json(clock, "training log") if clock.is_file() else {}
+    config = run / "config.json"
+    seed = read_json(config, "run config").get("seed") if config.is_file() else None
     return {
         "run": str(run),
+        "seed": seed,
         "bin_steps": bin_steps,
         "steps": training.get("steps"),
         "seconds": training.get("seconds"),
         "checkpoint_seconds": training.get("checkpoints", {}),
+        "training_sessions": training.get("sessions", []),
         "curve": curve,
     }
 
