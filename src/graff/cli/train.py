@@ -136,18 +136,23 @@ def _curve(args: argparse.Namespace) -> int:
 def _add_evaluations(results: dict[str, dict], args: argparse.Namespace) -> None:
     """Each run's checkpoint evaluations and its env steps to the report's success level."""
     from graff.evaluation.protocol import EvalConfig
-    from graff.experiment.checkpoint_eval import evaluate_checkpoints, steps_to_success
-    from graff.experiment.report import SUCCESS_LEVEL
+    from graff.experiment.checkpoint_eval import (
+        STEPS_TO_SUCCESS_KEY,
+        SUCCESS_LEVEL,
+        evaluate_checkpoints,
+        steps_to_success,
+    )
 
     config = EvalConfig(episodes=args.evaluate, seed=args.eval_seed)
     for run, result in results.items():
         evaluations = evaluate_checkpoints(run, config, progress=not args.no_progress)
         result["evaluations"] = {str(step): row for step, row in evaluations.items()}
-        key = f"steps_to_{100 * SUCCESS_LEVEL:.0f}pct_success"
-        result[key] = steps_to_success(evaluations, SUCCESS_LEVEL)
+        result[STEPS_TO_SUCCESS_KEY] = steps_to_success(evaluations, SUCCESS_LEVEL)
 
 
 def _print_curve(result: dict) -> None:
+    from graff.experiment.checkpoint_eval import STEPS_TO_SUCCESS_KEY
+
     print(
         f"{'steps':>8} {'episodes':>8} {'success':>8} {'held/ep':>8} {'holding':>8} {'dist m':>7}"
     )
@@ -170,9 +175,8 @@ def _print_curve(result: dict) -> None:
                 f"{int(step) / 1e6:9.2f}M {row['episodes']:8d} {row['success']:8.2f} "
                 f"{row['stability']:9.2f} {row['mean_held_steps']:8.1f}"
             )
-        for key, value in result.items():
-            if key.startswith("steps_to_"):
-                print(f"{key}: {'not reached' if value is None else f'{value:,}'}")
+        key, value = STEPS_TO_SUCCESS_KEY, result[STEPS_TO_SUCCESS_KEY]
+        print(f"{key}: {'not reached' if value is None else f'{value:,}'}")
 
 
 def _export(args: argparse.Namespace) -> int:

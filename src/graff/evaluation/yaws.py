@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from graff.io import save_png
-from graff.policy.curve import episode_rows
+from graff.policy.curve import drop_redone_episodes
 
 REQUIRED_COLUMNS = ("object", "yaw", "success")
 
@@ -24,7 +24,7 @@ def read_episodes(path: str | Path, after: int | None = None) -> list[dict[str, 
     """The episode rows of a CSV or of a run folder's ``episodes.csv``.
 
     ``after``: keep training episodes logged after that many env steps (training tables
-    only; a resumed run's repeated episodes are dropped as in :func:`episode_rows`).
+    only; a resumed run's repeated episodes are dropped as in :func:`drop_redone_episodes`).
     """
     path = Path(path)
     if path.is_dir():
@@ -32,20 +32,18 @@ def read_episodes(path: str | Path, after: int | None = None) -> list[dict[str, 
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no episodes table")
     with path.open() as f:
-        header = next(csv.reader(f), [])
-    missing = [c for c in REQUIRED_COLUMNS if c not in header]
-    if missing:
-        columns = ", ".join(missing)
-        raise ValueError(f"{path}: no {columns} column (written before graff logged yaws?)")
-    if "timesteps" in header:
-        rows = episode_rows(path)
-        if after is not None:
-            rows = [r for r in rows if int(r["timesteps"]) > after]
-    elif after is not None:
-        raise ValueError(f"{path}: --after needs a training run's episodes.csv (no timesteps)")
-    else:
-        with path.open() as f:
-            rows = list(csv.DictReader(f))
+        reader = csv.DictReader(f)
+        header = reader.fieldnames or []
+        missing = [c for c in REQUIRED_COLUMNS if c not in header]
+        if missing:
+            columns = ", ".join(missing)
+            raise ValueError(f"{path}: no {columns} column (written before graff logged yaws?)")
+        training = "timesteps" in header
+        if after is not None and not training:
+            raise ValueError(f"{path}: --after needs a training run's episodes.csv (no timesteps)")
+        rows = drop_redone_episodes(reader) if training else list(reader)
+    if after is not None:
+        rows = [r for r in rows if int(r["timesteps"]) > after]
     return [r for r in rows if r["yaw"] != ""]
 
 

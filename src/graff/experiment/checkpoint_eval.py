@@ -15,11 +15,19 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from graff.evaluation.protocol import EvalConfig, evaluate
 from graff.experiment.policies import policy_factory
 from graff.io import read_json, write_json
 
 CHECKPOINT_NAME = re.compile(r"step_(\d+)\.zip")
+
+SUCCESS_LEVEL = 0.30
+"""The success level of the paper's sample-efficiency figure (env steps to 30 % success)."""
+
+STEPS_TO_SUCCESS_KEY = f"steps_to_{100 * SUCCESS_LEVEL:.0f}pct_success"
+"""Where ``graff curve --evaluate`` reports :func:`steps_to_success` at :data:`SUCCESS_LEVEL`."""
 
 
 def run_checkpoints(run: str | Path) -> list[tuple[int, Path]]:
@@ -49,10 +57,10 @@ def evaluate_checkpoints(
     """
     run = Path(run)
     cache = run / "evaluations"
+    settings = {"config": asdict(config), "objects": objects}
     results: dict[int, dict[str, Any]] = {}
     for step, checkpoint in run_checkpoints(run):
         path = cache / f"step_{step:012d}_{config.episodes}ep_seed{config.seed}.json"
-        settings = {"config": asdict(config), "objects": objects}
         if path.is_file():
             saved = read_json(path, "checkpoint evaluation")
             if {k: saved.get(k) for k in settings} == settings:
@@ -68,7 +76,17 @@ def evaluate_checkpoints(
     return results
 
 
+def samples_to_level(curve: tuple[np.ndarray, np.ndarray], level: float) -> float | None:
+    """First step of ``(steps, success)`` at which success reaches ``level`` (None if never)."""
+    steps, success = curve
+    reached = np.flatnonzero(success >= level)
+    return float(steps[reached[0]]) if len(reached) else None
+
+
 def steps_to_success(evaluations: dict[int, dict[str, Any]], level: float) -> int | None:
     """The env steps of the first checkpoint whose evaluation success reaches ``level``."""
-    reached = [step for step, row in sorted(evaluations.items()) if row["success"] >= level]
-    return reached[0] if reached else None
+    ordered = sorted(evaluations.items())
+    steps = np.array([step for step, _ in ordered])
+    success = np.array([row["success"] for _, row in ordered])
+    reached = samples_to_level((steps, success), level)
+    return None if reached is None else int(reached)

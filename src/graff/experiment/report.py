@@ -21,12 +21,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from graff.experiment.checkpoint_eval import SUCCESS_LEVEL, samples_to_level
 from graff.io import atomic_write, read_json, save_png
 
 logger = logging.getLogger(__name__)
 
 METRICS = ("success", "stability", "functionality")
-SUCCESS_LEVEL = 0.30
 """The success rate at which sample efficiency is compared (the paper's 3x claim)."""
 CURVE_WINDOW = 20
 """Episodes in the rolling mean of the training success curve."""
@@ -139,13 +139,6 @@ def training_curves(
             rolling = np.convolve(values, np.ones(window) / window, mode="valid")
             curves.setdefault(method, []).append((np.array(steps[window - 1 :]), rolling))
     return curves
-
-
-def samples_to_level(curve: tuple[np.ndarray, np.ndarray], level: float) -> float | None:
-    """First timestep at which the rolling success reaches ``level`` (None if never)."""
-    steps, success = curve
-    reached = np.flatnonzero(success >= level)
-    return float(steps[reached[0]]) if len(reached) else None
 
 
 def plot_curves(out: Path, methods: list[str], path: Path) -> tuple[Path, dict[str, float | None]]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -18,21 +19,28 @@ from graff.io import read_json, save_png
 
 
 def episode_rows(path: str | Path, upto: int | None = None) -> list[dict[str, str]]:
-    """The rows of an ``episodes.csv``, without the episodes a resumed run did again.
+    """The rows of an ``episodes.csv``, without the episodes a resumed run did again
+    (:func:`drop_redone_episodes`). ``upto`` also drops the rows beyond that step."""
+    with Path(path).open() as f:
+        kept = drop_redone_episodes(csv.DictReader(f))
+    if upto is not None:
+        kept = [row for row in kept if int(row["timesteps"]) <= upto]
+    return kept
+
+
+def drop_redone_episodes(rows: Iterable[dict[str, str]]) -> list[dict[str, str]]:
+    """Training rows without the episodes a resumed run logged again.
 
     A run killed after its last checkpoint has logged episodes that its resumed session
     logs again from that checkpoint on: wherever the step count falls back, the rows
-    logged beyond it are dropped. ``upto`` also drops the rows beyond that step.
+    logged beyond it are dropped.
     """
-    with Path(path).open() as f:
-        kept: list[dict[str, str]] = []
-        for row in csv.DictReader(f):
-            step = int(row["timesteps"])
-            while kept and int(kept[-1]["timesteps"]) > step:
-                kept.pop()
-            kept.append(row)
-    if upto is not None:
-        kept = [row for row in kept if int(row["timesteps"]) <= upto]
+    kept: list[dict[str, str]] = []
+    for row in rows:
+        step = int(row["timesteps"])
+        while kept and int(kept[-1]["timesteps"]) > step:
+            kept.pop()
+        kept.append(row)
     return kept
 
 
