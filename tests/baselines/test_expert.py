@@ -63,7 +63,10 @@ def test_expert_run_json_matches_graff_evaluate(
     ran = json.loads(capsys.readouterr().out)
     assert main(["evaluate", "expert", *common]) == 0
     evaluated = json.loads(capsys.readouterr().out)
-    assert ran.pop("expert") == {"rehearsals": ExpertConfig.rehearsals}
+    assert ran.pop("expert") == {
+        "rehearsals": ExpertConfig.rehearsals,
+        "rolls": list(ExpertConfig.rolls),
+    }
     assert ran == evaluated
     row = ran["per_object"]["block"]
     assert row["success"] == 1.0 and row["episodes"] == 1
@@ -131,3 +134,44 @@ def test_phases_follow_each_other_in_order(block: ObjectAsset) -> None:
             seen.append(expert.phase)
     env.close()
     assert seen == list(Phase)
+
+
+def test_rolled_grasps_approach_along_the_palm_normal() -> None:
+    from graff.baselines.expert import HandGeometry, grasp_candidates
+    from graff.baselines.expert.config import NEUTRAL_PALM
+    from graff.baselines.expert.planning import palm_rotation
+
+    env = gym.make("graff/Grasp-v0", object="mug")
+    env.reset(seed=0, options={"yaw": 200.0})
+    config = ExpertConfig(rolls=(-0.6,))
+    hand = HandGeometry.measure(env.unwrapped.model, config.open_hand)
+    plans = grasp_candidates(env, config, hand)
+    env.close()
+    assert {plan.roll for plan in plans} == {0.0, -0.6}
+    for plan in plans:
+        normal = plan.rotation[:, 1]
+        np.testing.assert_allclose(normal[2], np.cos(plan.roll), atol=1e-12)
+        # Fingers' axis as palm down at the same yaw; the grasp on the normal through the centre.
+        np.testing.assert_allclose(plan.rotation[:, 2], palm_rotation(plan.yaw)[:, 2], atol=1e-12)
+        np.testing.assert_allclose(np.cross(plan.grasp - plan.centre, normal), 0.0, atol=1e-12)
+        np.testing.assert_allclose(plan.pregrasp - plan.grasp, config.pregrasp_height * normal)
+    down = next(plan for plan in plans if plan.roll == 0.0)
+    yaw = down.yaw
+    c, s = np.cos(yaw), np.sin(yaw)
+    np.testing.assert_allclose(
+        down.rotation, np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ NEUTRAL_PALM
+    )
+
+
+def test_a_rolled_palm_takes_a_handle_no_palm_down_grasp_holds() -> None:
+    # The mug at 236 degrees: its body lies under the ring and little fingers of every
+    # palm-down grasp the arm reaches; rolled 0.35 rad, the hand takes the handle.
+    env = gym.make("graff/Grasp-v0", object="mug")
+    yaw = 236.0
+    down, _ = _episode(env, ScriptedExpert(env, ExpertConfig(rehearsals=3, rolls=(0.0,))), 0, yaw)
+    expert = ScriptedExpert(env, ExpertConfig(rehearsals=3, rolls=(-0.35,)))
+    rolled, _ = _episode(env, expert, 0, yaw)
+    env.close()
+    assert not all(down[-50:])
+    assert all(rolled[-50:])
+    assert expert.plan is not None and expert.plan.roll == -0.35

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
     from graff.sim.grasp_env import GraspEnv
 
-EXPERT_FIELDS = ("rehearsals",)
+EXPERT_FIELDS = ("rehearsals", "rolls")
 """``ExpertConfig`` fields ``graff expert run`` offers as options."""
 
 
@@ -101,7 +101,7 @@ def _run(args: argparse.Namespace) -> int:
     options.update(task_options(args))
     result = {
         "policy": "expert",
-        "expert": {"rehearsals": expert.rehearsals},
+        "expert": {"rehearsals": expert.rehearsals, "rolls": list(expert.rolls)},
         **evaluate(
             lambda env: ScriptedExpert(env, expert), args.objects, options, config,
             progress=not args.no_progress,

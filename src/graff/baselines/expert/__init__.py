@@ -21,8 +21,10 @@ object, nearest the object's centre of mass, and for an elongated region (a hand
 lying across it. Geometry alone cannot tell which grasp will hold (a handle slips, a heavy
 head tips the object), so the expert *rehearses*: it runs the best-ranked distinct grasps,
 in turn, in a noise-free copy of the scene from the episode's first state, and executes the
-first one that lifts and holds the object (the best-ranked one if none does). Nothing is
-tuned per object.
+first one that lifts and holds the object (the best-ranked one if none does). Where no
+palm-down grasp holds (a handle on the far side of the hand's reach), it rehearses grasps
+with the palm rolled about the fingers' axis (``ExpertConfig.rolls``), approaching along the
+palm normal. Nothing is tuned per object.
 
 The arm is driven with MuJoCo's Jacobians: damped least squares on the six arm joints and the
 two wrist joints (``mj_jac`` on a point of the palm), solved on a scratch

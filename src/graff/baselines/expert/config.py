@@ -96,9 +96,14 @@ class ExpertConfig:
         clearance: least height (m) of the palm surface above the object's top under it.
         yaw_limits: hand yaws (rad, about the vertical, from rest) the arm reaches.
         yaw_candidates: hand yaws the planner tries, spread over ``yaw_limits``.
+        rolls: palm rolls (rad, about the fingers' axis) the planner tries besides palm
+            down (0); a rolled grasp approaches along the palm normal. ``(0,)``: palm down
+            only.
+        roll_weight: planner cost (m/rad) of rolling the palm.
         rehearsals: how many of the best-ranked distinct grasps the expert may rehearse in a
-            noise-free copy of the scene at the episode's start; it executes the first that
-            lifts and holds the object (0: execute the best-ranked grasp untried).
+            noise-free copy of the scene at the episode's start, palm down first, then as
+            many of each roll in ``rolls``; it executes the first that lifts and holds the
+            object (0: execute the best-ranked grasp untried).
         distinct_yaw: a candidate within this yaw (rad) of a better-ranked one ...
         distinct_centre: ... and within this distance (m) of its centre is dropped.
         elongation: principal-axis ratio above which a region counts as a handle.
@@ -142,6 +147,8 @@ class ExpertConfig:
     clearance: float = 0.01
     yaw_limits: tuple[float, float] = (-0.95, 0.6)
     yaw_candidates: int = 14
+    rolls: tuple[float, ...] = (-0.35, -0.6)
+    roll_weight: float = 0.05
     rehearsals: int = 16
     distinct_yaw: float = 0.2
     distinct_centre: float = 0.02

@@ -56,8 +56,9 @@ class ScriptedExpert:
         self._episode_steps = task.episode_steps(self.env)
         if plan is None:
             candidates = grasp_candidates(self.env, self.config, self._hand)
-            rehearsed = candidates[: self.config.rehearsals]
-            plan = next((c for c in rehearsed if self._rehearse(c)), candidates[0])
+            plan = next(
+                (c for c in self._rehearsal_order(candidates) if self._rehearse(c)), candidates[0]
+            )
         self._step = 0
         self.phase = Phase.APPROACH
         self.plan = plan
@@ -70,6 +71,14 @@ class ScriptedExpert:
         self._q_ik = self._q_pregrasp.copy()
         self._carried = 0.0
         self._ctrl_start = base.data.ctrl.copy()
+
+    def _rehearsal_order(self, candidates: list[GraspPlan]) -> list[GraspPlan]:
+        """The best ``rehearsals`` palm-down candidates, then the best of each roll in turn."""
+        cfg = self.config
+        order: list[GraspPlan] = []
+        for roll in dict.fromkeys((0.0, *cfg.rolls)):
+            order += [c for c in candidates if c.roll == roll][: cfg.rehearsals]
+        return order
 
     def _rehearse(self, plan: GraspPlan) -> bool:
         """Whether ``plan``, executed in a noise-free copy of the current scene, succeeds."""

@@ -70,6 +70,8 @@ class GraspPlan:
     """Grasp centre on the affordance region."""
     yaw: float
     """Hand yaw about the vertical, relative to rest."""
+    roll: float
+    """Palm roll about the fingers' axis (0: palm down; the approach is along the palm normal)."""
     rotation: np.ndarray
     """Target world-from-palm rotation."""
     point: np.ndarray
@@ -87,6 +89,13 @@ class GraspPlan:
 def _yaw_rotation(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def palm_rotation(yaw: float, roll: float = 0.0) -> np.ndarray:
+    """World-from-palm rotation: the rest palm rolled about its z axis, then yawed."""
+    c, s = np.cos(roll), np.sin(roll)
+    roll_about_z = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return _yaw_rotation(yaw) @ NEUTRAL_PALM @ roll_about_z
 
 
 def _object_vertices(base: Any) -> np.ndarray:
@@ -116,28 +125,33 @@ def grasp_candidates(env: Any, config: ExpertConfig, hand: HandGeometry) -> list
     com = base.data.xipos[base.model.body(entities.OBJECT_BODY).id]
     preferred = _handle_yaw(points, config.elongation)
     centres = np.vstack([centroid, points])
-    scored: list[tuple[float, float, np.ndarray, float, float, bool]] = []
-    for yaw in np.linspace(*config.yaw_limits, config.yaw_candidates):
-        rotation = _yaw_rotation(yaw) @ NEUTRAL_PALM
-        for centre in centres:
-            along, near, feasible = _fit_along(world, centre, rotation, hand, config)
-            cost = float(np.linalg.norm(centre[:2] - com[:2])) + config.yaw_weight * abs(yaw)
-            cost += config.centroid_weight * float(np.linalg.norm(centre[:2] - centroid[:2]))
-            if preferred is not None:
-                off = abs((yaw - preferred + np.pi / 2) % np.pi - np.pi / 2)
-                cost += config.handle_weight * off
-            cost += 0.0 if feasible else 1.0
-            scored.append((cost, float(yaw), centre, along, near, feasible))
+    scored: list[tuple[float, float, float, np.ndarray, float, float, bool]] = []
+    for roll in dict.fromkeys((0.0, *config.rolls)):
+        for yaw in np.linspace(*config.yaw_limits, config.yaw_candidates):
+            rotation = palm_rotation(yaw, roll)
+            for centre in centres:
+                along, near, feasible = _fit_along(world, centre, rotation, hand, config)
+                cost = float(np.linalg.norm(centre[:2] - com[:2])) + config.yaw_weight * abs(yaw)
+                cost += config.centroid_weight * float(np.linalg.norm(centre[:2] - centroid[:2]))
+                if preferred is not None:
+                    off = abs((yaw - preferred + np.pi / 2) % np.pi - np.pi / 2)
+                    cost += config.handle_weight * off
+                cost += 0.0 if feasible else 1.0
+                cost += config.roll_weight * abs(roll)
+                scored.append((cost, float(yaw), float(roll), centre, along, near, feasible))
     scored.sort(key=lambda item: item[0])
     plans: list[GraspPlan] = []
-    for _, yaw, centre, along, near, feasible in scored:
+    for _, yaw, roll, centre, along, near, feasible in scored:
         if any(
             abs(plan.yaw - yaw) < config.distinct_yaw
+            and plan.roll == roll
             and np.linalg.norm(plan.centre - centre) < config.distinct_centre
             for plan in plans
         ):
             continue
-        plans.append(_grasp_plan(world, centre, yaw, along, near, feasible, hand, config))
+        plan = _grasp_plan(world, centre, yaw, roll, along, near, feasible, hand, config)
+        if plan is not None:
+            plans.append(plan)
     return plans
 
 
@@ -145,30 +159,41 @@ def _grasp_plan(
     world: np.ndarray,
     centre: np.ndarray,
     yaw: float,
+    roll: float,
     along: float,
     near: float,
     feasible: bool,
     hand: HandGeometry,
     config: ExpertConfig,
-) -> GraspPlan:
-    """The grasp and pre-grasp poses of a chosen centre and yaw."""
-    rotation = _yaw_rotation(yaw) @ NEUTRAL_PALM
+) -> GraspPlan | None:
+    """The grasp and pre-grasp poses of a chosen centre, yaw and roll (``None``: the palm
+    would face upwards).
+
+    The grasp lies on the line through ``centre`` along the palm normal: as close as the
+    fingertips' clearance over the table allows, unless the palm must stand off the object
+    (palm down: the lowest tip skims the table, or the palm clears the object's top)."""
+    rotation = palm_rotation(yaw, roll)
+    normal = rotation[:, 1]  # out of the back of the hand: world up when palm down
+    if normal[2] <= 1e-6:
+        return None
     point = np.array([config.grasp_across, hand.lowest, along])
-    # Height: the lowest tip skims the table, unless the palm must clear the object's top.
     local = (world - centre) @ rotation + point
     (x_lo, x_hi), (z_lo, z_hi) = PALM_FOOTPRINT
     under = (local[:, 0] > x_lo) & (local[:, 0] < x_hi) & (local[:, 2] > z_lo)
     under &= local[:, 2] < z_hi
-    top = float(world[under, 2].max()) if under.any() else entities.TABLE_TOP_Z
+    # How far the object reaches towards the palm under its footprint, along the normal.
+    reach = float(((world[under] - centre) @ normal).max()) if under.any() else -np.inf
     palm_above_point = -hand.lowest - PALM_HALF_THICKNESS
-    height = max(
-        entities.TABLE_TOP_Z + config.tip_clearance, top + config.clearance - palm_above_point
-    )
-    grasp = np.array([centre[0], centre[1], height])
-    pregrasp = grasp + np.array([0.0, 0.0, config.pregrasp_height])
+    # The fingertips' surfaces, relative to ``point``, in world z.
+    tips_z = (hand.tips[:4] - point) @ rotation.T[:, 2] - hand.radii[:4]
+    table = entities.TABLE_TOP_Z + config.tip_clearance - float(tips_z.min()) - centre[2]
+    offset = max(table / normal[2], reach + config.clearance - palm_above_point)
+    grasp = centre + offset * normal
+    pregrasp = grasp + config.pregrasp_height * normal
     return GraspPlan(
-        centre.copy(), yaw, rotation, point, near + config.thumb_press, grasp, pregrasp, feasible
-    )
+        centre.copy(), yaw, roll, rotation, point, near + config.thumb_press, grasp, pregrasp,
+        feasible,
+    )  # fmt: skip
 
 
 def _handle_yaw(points: np.ndarray, elongation: float) -> float | None:
