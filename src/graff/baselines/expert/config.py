@@ -96,9 +96,9 @@ class ExpertConfig:
         clearance: least height (m) of the palm surface above the object's top under it.
         yaw_limits: hand yaws (rad, about the vertical, from rest) the arm reaches.
         yaw_candidates: hand yaws the planner tries, spread over ``yaw_limits``.
-        rolls: palm rolls (rad, about the fingers' axis) the planner tries besides palm
-            down (0); a rolled grasp approaches along the palm normal. ``(0,)``: palm down
-            only.
+        rolls: palm rolls (rad, about the fingers' axis; negative lowers the thumb's side
+            and raises the little finger's) the planner tries besides palm down (0); a
+            rolled grasp approaches along the palm normal. ``(0,)``: palm down only.
         roll_weight: planner cost (m/rad) of rolling the palm.
         rehearsals: how many of the best-ranked distinct grasps the expert may rehearse in a
             noise-free copy of the scene at the episode's start, palm down first, then as
