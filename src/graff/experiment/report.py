@@ -27,7 +27,7 @@ from graff.io import atomic_write, read_json, save_png
 logger = logging.getLogger(__name__)
 
 METRICS = ("success", "stability", "functionality")
-"""The success rate at which sample efficiency is compared (the paper's 3x claim)."""
+"""The evaluation metrics the report tabulates."""
 CURVE_WINDOW = 20
 """Episodes in the rolling mean of the training success curve."""
 

@@ -193,6 +193,11 @@ class ExpertConfig:
         return self.close_start + self.close_steps + self.squeeze_steps
 
     @property
+    def palm_rolls(self) -> tuple[float, ...]:
+        """Palm down (0), then each distinct roll of ``rolls``: the order grasps are tried in."""
+        return tuple(dict.fromkeys((0.0, *self.rolls)))
+
+    @property
     def hand_postures(self) -> tuple[dict[str, float], ...]:
         """Open, via, closed and squeeze postures, each over the same joints."""
         postures = (self.open_hand, self.via_hand, self.closed_hand, self.squeeze_hand)

@@ -76,7 +76,7 @@ class ScriptedExpert:
         """The best ``rehearsals`` palm-down candidates, then the best of each roll in turn."""
         cfg = self.config
         order: list[GraspPlan] = []
-        for roll in dict.fromkeys((0.0, *cfg.rolls)):
+        for roll in cfg.palm_rolls:
             order += [c for c in candidates if c.roll == roll][: cfg.rehearsals]
         return order
 

@@ -126,7 +126,7 @@ def grasp_candidates(env: Any, config: ExpertConfig, hand: HandGeometry) -> list
     preferred = _handle_yaw(points, config.elongation)
     centres = np.vstack([centroid, points])
     scored: list[tuple[float, float, float, np.ndarray, float, float, bool]] = []
-    for roll in dict.fromkeys((0.0, *config.rolls)):
+    for roll in config.palm_rolls:
         for yaw in np.linspace(*config.yaw_limits, config.yaw_candidates):
             rotation = palm_rotation(yaw, roll)
             for centre in centres:
