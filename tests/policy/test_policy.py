@@ -85,6 +85,17 @@ def test_mass_curriculum_rises_to_the_full_mass():
         TrainConfig(mass_curriculum=(1.5, 1000))
 
 
+def test_yaw_curriculum_widens_its_band_to_the_whole_range():
+    config = TrainConfig(yaw_curriculum=(0.2, 0.6, 1000))
+    bands = [config.yaw_band_at(s) for s in (0, 500, 1000, 5000)]
+    assert bands == [
+        pytest.approx(band) for band in [(0.2, 0.6), (0.1, 0.8), (0.0, 1.0), (0.0, 1.0)]
+    ]
+    assert TrainConfig().yaw_band_at(0) == (0.0, 1.0)
+    with pytest.raises(TrainConfigError, match="0 <= low < high <= 1"):
+        TrainConfig(yaw_curriculum=(0.5, 0.5, 1000))
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
@@ -291,12 +302,12 @@ def _parameters(model_path: Path) -> dict[str, torch.Tensor]:
 def test_interrupted_and_resumed_run_continues_identically(tmp_path):
     # Rollouts of 50 steps per env end where the (shortened) 50-step episodes do, so the
     # checkpoint after the first update holds every env at an episode start: resuming
-    # replays those resets instead of re-seeding the envs. The mass curriculum changes the
-    # object's mass at every update, so the resumed run must also pick up its schedule.
+    # replays those resets instead of re-seeding the envs. The mass and yaw curricula change the
+    # object's mass and start yaws at every update, so the resumed run must pick up both.
     config = TrainConfig.from_preset(
         "smoke", objects=("mug",), env={"max_episode_steps": 50}, ppo_n_envs=2,
         ppo_n_workers=1, ppo_n_steps=50, ppo_total_steps=200, ppo_checkpoint_every=100,
-        mass_curriculum=(0.4, 200),
+        mass_curriculum=(0.4, 200), yaw_curriculum=(0.3, 0.5, 200),
     )  # fmt: skip
     whole = train(config, tmp_path / "whole", progress=False)
     part = train(config.with_ppo(total_steps=100), tmp_path / "part", progress=False)

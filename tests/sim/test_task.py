@@ -275,3 +275,16 @@ def test_mass_scale_applies_at_reset_like_an_object_built_at_that_mass(block):
     a.set_mass_scale(1.0)
     scaled.reset(seed=0)
     assert a.object_mass == pytest.approx(1.0)
+
+
+def test_yaw_band_draws_start_yaws_from_its_share_of_the_range(block):
+    env = gym.make("graff/Grasp-v0", object=block, yaw_range_deg=(180.0, 360.0))
+    whole = [env.reset(seed=s)[1]["yaw"] for s in range(20)]
+    env.unwrapped.set_yaw_band(0.25, 0.5)
+    banded = [env.reset(seed=s)[1]["yaw"] for s in range(20)]
+    assert all(225.0 <= yaw <= 270.0 for yaw in banded)
+    # the same draws, mapped onto the band: the whole range is the band (0, 1)
+    np.testing.assert_allclose(banded, 225.0 + (np.array(whole) - 180.0) / 4, atol=1e-9)
+    assert env.reset(seed=0, options={"yaw": 10.0})[1]["yaw"] == 10.0
+    with pytest.raises(ConfigError, match="0 <= low <= high <= 1"):
+        env.unwrapped.set_yaw_band(0.6, 0.2)

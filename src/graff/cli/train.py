@@ -55,8 +55,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
     add_config_options(
-        parser, TrainConfig, ("mass_curriculum",), metavars={"mass_curriculum": ("START", "STEPS")}
-    )
+        parser, TrainConfig, ("mass_curriculum", "yaw_curriculum"),
+        metavars={
+            "mass_curriculum": ("START", "STEPS"),
+            "yaw_curriculum": ("LOW", "HIGH", "STEPS"),
+        },
+    )  # fmt: skip
     add_task_options(parser)
     ppo = parser.add_argument_group("PPO hyperparameters (unset: the preset's)")
     add_config_options(
@@ -204,7 +208,7 @@ def _train(args: argparse.Namespace) -> int:
             obs=None if args.obs is None else tuple(args.obs),
             seed=args.seed,
             env={**({"noise": "paper"} if args.noise else {}), **task_options(args)},
-            **overrides(args, TrainConfig, ("mass_curriculum",)),
+            **overrides(args, TrainConfig, ("mass_curriculum", "yaw_curriculum")),
             **{f"ppo_{name}": value for name, value in given.items()},
         )
         model = train(config, args.out, progress=progress)

@@ -179,6 +179,11 @@ class TrainConfig:
             ``start`` at first, rising linearly to its full mass at ``steps`` env steps
             (None: the full mass throughout, as the paper trains). Evaluation always uses
             the full mass.
+        yaw_curriculum: ``(low, high, steps)``: start yaws drawn from the band ``[low,
+            high]`` of each object's yaw range (as fractions of it, 0 its start, 1 its end)
+            at first, widening linearly to the whole range at ``steps`` env steps (None:
+            the whole range throughout). Evaluation always spreads its yaws over the whole
+            range.
     """
 
     prior: str = "graff"
@@ -190,9 +195,19 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     env: dict[str, Any] = field(default_factory=dict)
     mass_curriculum: tuple[float, int] | None = None
+    yaw_curriculum: tuple[float, float, int] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objects", tuple(self.objects))
+        if self.yaw_curriculum is not None:
+            low, high, steps = self.yaw_curriculum
+            object.__setattr__(self, "yaw_curriculum", (float(low), float(high), int(steps)))
+            if not (0 <= low < high <= 1 and steps > 0):
+                raise TrainConfigError(
+                    "yaw_curriculum must be (low, high, steps) with 0 <= low < high <= 1 "
+                    f"(fractions of each object's yaw range) and steps > 0, "
+                    f"got {self.yaw_curriculum}"
+                )
         if self.mass_curriculum is not None:
             start, steps = self.mass_curriculum
             object.__setattr__(self, "mass_curriculum", (float(start), int(steps)))
@@ -246,6 +261,15 @@ class TrainConfig:
             return 1.0
         start, steps = self.mass_curriculum
         return start + (1.0 - start) * min(1.0, max(0, step) / steps)
+
+    def yaw_band_at(self, step: int) -> tuple[float, float]:
+        """The band of each object's yaw range (fractions of it) that start yaws are drawn
+        from at env step ``step`` (``(0, 1)``, the whole range, without a curriculum)."""
+        if self.yaw_curriculum is None:
+            return (0.0, 1.0)
+        low, high, steps = self.yaw_curriculum
+        widened = min(1.0, max(0, step) / steps)
+        return (low * (1.0 - widened), high + (1.0 - high) * widened)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

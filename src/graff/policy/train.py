@@ -247,25 +247,29 @@ class Checkpointer(BaseCallback):
         return True
 
 
-class MassCurriculum(BaseCallback):
-    """Sets each env's object-mass scale from :meth:`TrainConfig.mass_scale_at` at every
-    rollout start; the envs apply it at their next reset."""
+class Curricula(BaseCallback):
+    """Sets each env's object-mass scale and start-yaw band from the config's curricula
+    (:meth:`TrainConfig.mass_scale_at`, :meth:`TrainConfig.yaw_band_at`) at every rollout
+    start; the envs apply them at their next reset."""
 
     def __init__(self, config: TrainConfig) -> None:
         super().__init__()
         self.config = config
 
     def _on_rollout_start(self) -> None:
-        set_mass_scale(self.training_env, self.config, self.num_timesteps)
+        apply_curricula(self.training_env, self.config, self.num_timesteps)
 
     def _on_step(self) -> bool:
         return True
 
 
-def set_mass_scale(venv: VecEnv, config: TrainConfig, step: int) -> None:
-    """Give every env the curriculum's mass scale at ``step`` (nothing without one)."""
+def apply_curricula(venv: VecEnv, config: TrainConfig, step: int) -> None:
+    """Give every env the curricula's mass scale and yaw band at ``step`` (nothing for a
+    curriculum the config does not have)."""
     if config.mass_curriculum is not None:
         venv.env_method("set_mass_scale", config.mass_scale_at(step))
+    if config.yaw_curriculum is not None:
+        venv.env_method("set_yaw_band", *config.yaw_band_at(step))
 
 
 @dataclass
@@ -398,7 +402,7 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
     torch.set_num_threads(config.ppo.torch_threads)
     # The envs come first, so a bad option or object leaves no half-made run folder behind.
     venv = normalize_observations(make_vec_env(config), config)
-    set_mass_scale(venv, config, 0)
+    apply_curricula(venv, config, 0)
     try:
         run.mkdir(parents=True, exist_ok=True)
         write_json(
@@ -448,7 +452,7 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     )
     # The resets at the end of the last rollout used the scale set at that rollout's start.
     rollout = config.ppo.n_envs * config.ppo.n_steps
-    set_mass_scale(venv, config, model.num_timesteps - rollout)
+    apply_curricula(venv, config, model.num_timesteps - rollout)
     _restore_envs(model, venv, state.get("envs"))
     _set_rng_state(state["rng"])
     logger.info("resuming %s at step %d", run, model.num_timesteps)
@@ -482,7 +486,7 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
         [
             EpisodeLogger(run / "episodes.csv"),
             Checkpointer(run, config.ppo.checkpoint_every, clock),
-            MassCurriculum(config),
+            Curricula(config),
             StepRate(),
         ]
     )

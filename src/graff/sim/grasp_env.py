@@ -163,6 +163,7 @@ class GraspEnv(gym.Env):
         self._steps = 0
         self._reset_rng: dict[str, Any] | None = None
         self._mass_scale = 1.0
+        self._yaw_band = (0.0, 1.0)
 
     # ---------------------------------------------------------------- set-up
     def _make_source(self, predictor: AffordanceSource | None) -> AffordanceSource:
@@ -347,7 +348,10 @@ class GraspEnv(gym.Env):
         if "yaw" in options:
             yaw = float(options["yaw"])
         else:
-            yaw = float(self.np_random.uniform(*self.yaw_range))
+            low, high = self.yaw_range
+            band_low, band_high = self._yaw_band
+            span = high - low
+            yaw = float(self.np_random.uniform(low + band_low * span, low + band_high * span))
         model, data = self.model, self.data
         mujoco.mj_resetData(model, data)
         self._move_inside_limits()
@@ -404,6 +408,14 @@ class GraspEnv(gym.Env):
         if not scale > 0:
             raise ConfigError(f"mass scale must be > 0, got {scale}")
         self._mass_scale = float(scale)
+
+    def set_yaw_band(self, low: float, high: float) -> None:
+        """Draw start yaws from the band ``[low, high]`` of each object's yaw range
+        (fractions of it) from the next reset on, e.g. for a training curriculum; ``(0, 1)``
+        is the whole range. A ``yaw`` reset option ignores it."""
+        if not 0 <= low <= high <= 1:
+            raise ConfigError(f"yaw band must satisfy 0 <= low <= high <= 1, got ({low}, {high})")
+        self._yaw_band = (float(low), float(high))
 
     @property
     def object_mass(self) -> float:
