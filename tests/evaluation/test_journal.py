@@ -65,6 +65,12 @@ def test_an_interrupted_evaluation_resumes_with_the_same_result(block, tmp_path:
     assert len(second) == 1, "only the episode the interruption lost runs again"
     assert resumed.to_json() == straight.to_json()
 
+    def no_policy(env):
+        raise AssertionError("an object the journal completes needs no env or policy")
+
+    again = evaluate(no_policy, [block], STATE, CONFIG, False, EpisodeJournal(path, SETTINGS))
+    assert again.to_json() == straight.to_json()
+
 
 def test_a_journal_of_other_settings_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "journal.jsonl"

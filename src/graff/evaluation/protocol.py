@@ -212,20 +212,24 @@ def evaluate(
         total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
     )
     for asset in assets:
-        env = gym.make("graff/Grasp-v0", object=asset, **env_options)
-        policy = make_policy(env)
-        yaws = evenly_spread_yaws(config.episodes, *cast("GraspEnv", env.unwrapped).yaw_range)
+        yaw_range = env_options.get("yaw_range_deg") or asset.yaw_range_deg
+        yaws = evenly_spread_yaws(config.episodes, *yaw_range)
+        env: gym.Env | None = None  # built only if the journal lacks an episode
         outcomes = []
         for k, yaw in enumerate(yaws):
             seed = config.seed + k
             outcome = journal.get(asset.name, seed) if journal is not None else None
             if outcome is None:
+                if env is None:
+                    env = gym.make("graff/Grasp-v0", object=asset, **env_options)
+                    policy = make_policy(env)
                 outcome = run_episode(env, policy, seed, yaw, config)
                 if journal is not None:
                     journal.add(outcome)
             outcomes.append(outcome)
             bar.update()
-        env.close()
+        if env is not None:
+            env.close()
         per_object[outcomes[0].object] = metrics.summarise(outcomes)
         episodes.extend(outcomes)
     bar.close()
