@@ -29,6 +29,7 @@ from graff.io import atomic_write, command_line, write_json
 from graff.objects.asset import ObjectAsset
 from graff.objects.registry import resolve_object
 from graff.sim import task
+from graff.sim.config import reset_yaw_range
 from graff.sim.policy import Policy
 
 if TYPE_CHECKING:
@@ -212,7 +213,7 @@ def evaluate(
         total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
     )
     for asset in assets:
-        yaw_range = env_options.get("yaw_range_deg") or asset.yaw_range_deg
+        yaw_range = reset_yaw_range(asset, env_options.get("yaw_range_deg"))
         yaws = evenly_spread_yaws(config.episodes, *yaw_range)
         env: gym.Env | None = None  # built only if the journal lacks an episode
         outcomes = []

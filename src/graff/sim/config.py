@@ -222,6 +222,15 @@ class EnvConfig:
         return _from_dict(cls, kwargs, "graff/Grasp-v0")
 
 
+def reset_yaw_range(
+    asset: ObjectAsset, override: tuple[float, float] | None = None
+) -> tuple[float, float]:
+    """The yaw range (degrees) an episode of ``asset`` starts in: the ``yaw_range_deg``
+    override when given, the object's own range otherwise."""
+    low, high = override or asset.yaw_range_deg
+    return (float(low), float(high))
+
+
 def _from_dict(cls, values: dict, what: str):
     allowed = {f.name for f in fields(cls)}
     unknown = sorted(set(values) - allowed)

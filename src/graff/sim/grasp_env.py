@@ -40,7 +40,7 @@ from graff.sim.affordance_points import (
     affordance_channel,
 )
 from graff.sim.camera import CameraPose, RGBDRenderer, intrinsics, make_renderer
-from graff.sim.config import ConfigError, EnvConfig
+from graff.sim.config import ConfigError, EnvConfig, reset_yaw_range
 
 logger = logging.getLogger(__name__)
 
@@ -325,7 +325,7 @@ class GraspEnv(gym.Env):
     @property
     def yaw_range(self) -> tuple[float, float]:
         """The reset yaw range (degrees) of the current object: the override, or its own."""
-        return self.config.yaw_range_deg or self.asset.yaw_range_deg
+        return reset_yaw_range(self.asset, self.config.yaw_range_deg)
 
     def hold_action(self) -> np.ndarray:
         """The action that holds the arm and hand at their current joint positions."""
