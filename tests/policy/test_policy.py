@@ -193,6 +193,33 @@ def test_policy_for_another_observation_space_is_rejected(smoke_run):
         policy.check_compatible(env.observation_space)
 
 
+def test_a_run_started_from_a_policy_carries_on_from_its_weights_and_statistics(
+    smoke_run, tmp_path
+):
+    still = _smoke(ppo_learning_rate=1e-12)  # Adam moves no weight by more than ~1e-12 a step
+    train(still, tmp_path / "init", progress=False, init=smoke_run)
+    train(still, tmp_path / "fresh", progress=False)
+    start = _parameters(smoke_run / "model.zip")
+    for run, same in (("init", True), ("fresh", False)):
+        weights = _parameters(tmp_path / run / "model.zip")
+        close = all(torch.allclose(weights[k], start[k], atol=1e-6) for k in start)
+        assert close is same, run
+    before, after, fresh = (
+        TrainedPolicy(run).obs_rms for run in (smoke_run, tmp_path / "init", tmp_path / "fresh")
+    )
+    for key in STATE:  # the statistics go on accumulating from the policy's own
+        assert after[key].count == pytest.approx(before[key].count + fresh[key].count)
+    config = json.loads((tmp_path / "init" / "config.json").read_text())
+    assert config["init"] == str(smoke_run)
+
+
+def test_a_run_cannot_start_from_a_policy_with_other_observations(smoke_run, tmp_path):
+    config = _smoke(obs=("proprio",))
+    with pytest.raises(PolicyMismatchError, match="expects observations"):
+        train(config, tmp_path / "run", progress=False, init=smoke_run)
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.slow
 def test_kill_and_resume_reaches_the_total_and_continues(tmp_path):
     run = tmp_path / "run"
@@ -325,3 +352,10 @@ def test_interrupted_and_resumed_run_continues_identically(tmp_path):
     assert expected.keys() == got.keys()
     for name in expected:
         torch.testing.assert_close(got[name], expected[name], rtol=0, atol=0, msg=name)
+
+
+def test_init_and_resume_together_is_a_one_line_error(smoke_run, capsys):
+    from graff.cli import main
+
+    assert main(["train", "--resume", str(smoke_run), "--init", str(smoke_run)]) == 2
+    assert "--init starts a new run; --resume continues one" in capsys.readouterr().err

@@ -69,6 +69,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     parser.add_argument("--out", type=Path, help="run directory (new)")
     parser.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run")
+    parser.add_argument(
+        "--init", type=Path, metavar="POLICY",
+        help="start from a trained policy (run, policies/NAME or checkpoint .zip): its "
+        "weights and observation statistics, with a fresh optimiser and step count",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=_train)
 
@@ -195,6 +200,8 @@ def _train(args: argparse.Namespace) -> int:
 
     progress = not args.no_progress
     if args.resume is not None:
+        if args.init is not None:
+            raise ValueError("--init starts a new run; --resume continues one (give one)")
         model = resume(args.resume, progress=progress, total_steps=args.ppo_total_steps)
     else:
         if args.out is None:
@@ -211,6 +218,6 @@ def _train(args: argparse.Namespace) -> int:
             **overrides(args, TrainConfig, ("mass_curriculum", "yaw_curriculum")),
             **{f"ppo_{name}": value for name, value in given.items()},
         )
-        model = train(config, args.out, progress=progress)
+        model = train(config, args.out, progress=progress, init=args.init)
     print(f"policy saved to {model}")
     return 0

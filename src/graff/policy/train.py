@@ -387,8 +387,15 @@ def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
     }
 
 
-def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
-    """Train a new run in ``run`` (which must not hold a run already); returns the model path."""
+def train(
+    config: TrainConfig, run: str | Path, progress: bool = True, init: str | Path | None = None
+) -> Path:
+    """Train a new run in ``run`` (which must not hold a run already); returns the model path.
+
+    With ``init`` (a run directory, policy folder or checkpoint ``.zip``) the run starts from
+    that policy's weights (actor, critic and action std) and observation-normaliser
+    statistics instead of a fresh network; the optimiser, return normaliser and step count
+    start afresh. Its observations and network must match ``config``'s."""
     run = Path(run)
     if config.ppo.total_steps < 1:
         raise TrainConfigError(
@@ -396,12 +403,19 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
         )
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
+    start = None if init is None else _init_policy(init)
     set_random_seed(config.seed)
     # Before any torch op: the initial weights' orthogonal init differs in its last bits
     # with the number of threads, so a same-seed run is only identical with the same count.
     torch.set_num_threads(config.ppo.torch_threads)
     # The envs come first, so a bad option or object leaves no half-made run folder behind.
     venv = normalize_observations(make_vec_env(config), config)
+    try:
+        if start is not None:
+            _check_init(start, venv, config)
+    except BaseException:
+        venv.close()
+        raise
     apply_curricula(venv, config, 0)
     try:
         run.mkdir(parents=True, exist_ok=True)
@@ -414,13 +428,47 @@ def train(config: TrainConfig, run: str | Path, progress: bool = True) -> Path:
                 "command": command_line(),
                 "versions": package_versions(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                **({} if init is None else {"init": str(init)}),
             },
         )
         model = PPO("MultiInputPolicy", venv, **ppo_kwargs(config, run))
+        if start is not None:
+            _start_from(model, venv, start)
     except BaseException:
         venv.close()
         raise
     return learn(model, config, run, progress, reset=True)
+
+
+def _init_policy(init: str | Path) -> Any:
+    """The trained policy a run starts from (``graff train --init``)."""
+    from graff.policy.agent import TrainedPolicy
+
+    return TrainedPolicy(init)
+
+
+def _check_init(start: Any, venv: VecNormalize, config: TrainConfig) -> None:
+    """Raise ``PolicyMismatchError`` unless ``start`` fits the run's observations and network."""
+    from graff.policy.agent import PolicyMismatchError
+
+    start.check_compatible(venv.observation_space)
+    saved = start.config.get("train", {}).get("ppo", {})
+    mine = config.ppo
+    for name in ("network", "net_width"):
+        if name in saved and saved[name] != getattr(mine, name):
+            raise PolicyMismatchError(
+                f"--init policy {start.run} has {name}={saved[name]!r}, this run "
+                f"{getattr(mine, name)!r}"
+            )
+
+
+def _start_from(model: PPO, venv: VecNormalize, start: Any) -> None:
+    """Copy ``start``'s weights into ``model`` and its observation statistics into ``venv``."""
+    import copy
+
+    model.policy.load_state_dict(start.model.policy.state_dict())
+    if start.obs_rms is not None and venv.norm_obs:
+        venv.obs_rms = copy.deepcopy(start.obs_rms)
 
 
 def resume(run: str | Path, progress: bool = True, total_steps: int | None = None) -> Path:
