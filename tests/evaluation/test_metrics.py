@@ -13,6 +13,7 @@ from graff.evaluation.protocol import (
     evaluate,
     evenly_spread_yaws,
     mean_and_std_over_runs,
+    protocol_yaws,
 )
 
 
@@ -68,6 +69,15 @@ def test_yaws_spread_evenly_over_0_to_180():
     yaws = evenly_spread_yaws(100)
     assert yaws[0] == 0 and yaws[-1] == 180 and len(yaws) == 100
     assert np.allclose(np.diff(yaws), 180 / 99)
+
+
+def test_protocol_yaws_spread_over_each_objects_own_range():
+    from graff.objects.registry import resolve_object
+
+    mug = resolve_object("mug")
+    assert tuple(mug.yaw_range_deg) == (180.0, 360.0)  # its handle turned towards the hand
+    assert protocol_yaws(mug, 3).tolist() == [180.0, 270.0, 360.0]
+    assert protocol_yaws(mug, 3, override=(0.0, 90.0)).tolist() == [0.0, 45.0, 90.0]
 
 
 def test_mean_and_std_over_runs():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import pytest
@@ -116,6 +117,8 @@ def test_report_shows_a_video_of_each_method(tiny_grid, tmp_path):
     videos = sorted((report.parent / "videos").glob("*.mp4"))
     assert len(videos) == 4 and all(v.stat().st_size > 10_000 for v in videos)
     assert text.count("**success**") + text.count("**failure**") == 4
+    shown = [float(yaw) for yaw in re.findall(r"on mug at yaw (\d+)°", text)]
+    assert shown == [180.0, 360.0] * 2  # the protocol's yaws over the mug's own range
 
 
 @pytest.mark.slow

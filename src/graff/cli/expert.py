@@ -139,17 +139,17 @@ def record_videos(
     """
     import gymnasium as gym
 
-    from graff.evaluation.protocol import evenly_spread_yaws
+    from graff.evaluation.protocol import protocol_yaws
     from graff.sim.video import record_episode
 
-    yaws = evenly_spread_yaws(config.episodes)[:count]
+    options = env_options or {}
     paths = []
     for name in objects:
-        env = gym.make(
-            "graff/Grasp-v0", object=name, render_mode="rgb_array", **(env_options or {})
-        )
+        env = gym.make("graff/Grasp-v0", object=name, render_mode="rgb_array", **options)
         policy = ScriptedExpert(env, expert)
-        stem = cast("GraspEnv", env.unwrapped).asset.name.replace(":", "_")
+        asset = cast("GraspEnv", env.unwrapped).asset
+        stem = asset.name.replace(":", "_")
+        yaws = protocol_yaws(asset, config.episodes, options.get("yaw_range_deg"))[:count]
         for k, yaw in enumerate(yaws):
             path = folder / f"{stem}-{k}.mp4"
             record_episode(env, policy, path, seed=config.seed + k, yaw=float(yaw))

@@ -107,6 +107,14 @@ def evenly_spread_yaws(episodes: int, low: float = 0.0, high: float = 180.0) -> 
     return np.linspace(low, high, episodes)
 
 
+def protocol_yaws(
+    asset: ObjectAsset, episodes: int, override: tuple[float, float] | None = None
+) -> np.ndarray:
+    """The start yaws (degrees) of the protocol's ``episodes`` episodes on ``asset``: spread
+    evenly over its reset range (:func:`graff.sim.config.reset_yaw_range`)."""
+    return evenly_spread_yaws(episodes, *reset_yaw_range(asset, override))
+
+
 # ------------------------------------------------------------------- episodes
 def run_episode(
     env: gym.Env, policy: Policy, seed: int, yaw: float, config: EvalConfig
@@ -213,8 +221,7 @@ def evaluate(
         total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
     )
     for asset in assets:
-        yaw_range = reset_yaw_range(asset, env_options.get("yaw_range_deg"))
-        yaws = evenly_spread_yaws(config.episodes, *yaw_range)
+        yaws = protocol_yaws(asset, config.episodes, env_options.get("yaw_range_deg"))
         env: gym.Env | None = None  # built only if the journal lacks an episode
         outcomes = []
         for k, yaw in enumerate(yaws):

@@ -205,7 +205,7 @@ def record_videos(
     """One MP4 + GIF per episode for each method's seed-0 policy (successes and failures)."""
     import gymnasium as gym
 
-    from graff.evaluation.protocol import evenly_spread_yaws
+    from graff.evaluation.protocol import protocol_yaws
     from graff.experiment.grid import METHODS, run_name
     from graff.experiment.policies import policy_factory
     from graff.sim.video import record_episode
@@ -219,7 +219,9 @@ def record_videos(
         options = {k: v for k, v in options.items() if k != "object"}
         env = gym.make("graff/Grasp-v0", object=obj, render_mode="rgb_array", **options)
         policy = make_policy(env)
-        for k, yaw in enumerate(evenly_spread_yaws(episodes, 20.0, 160.0)):
+        asset = env.unwrapped.asset  # type: ignore[attr-defined]
+        yaws = protocol_yaws(asset, episodes, options.get("yaw_range_deg"))
+        for k, yaw in enumerate(yaws):
             stem = folder / "videos" / f"{method}-{obj}-{k}"
             files = [stem.with_suffix(".mp4"), stem.with_suffix(".gif")]
             summary = record_episode(env, policy, files, seed=k, yaw=yaw)
