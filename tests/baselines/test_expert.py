@@ -73,6 +73,23 @@ def test_expert_run_json_matches_graff_evaluate(
     assert (video / "block-0.mp4").stat().st_size > 0
 
 
+def test_an_expert_run_in_two_processes_gives_the_results_of_one(
+    block_folder: Path, tmp_path: Path
+) -> None:
+    def run(workers: int) -> dict:
+        out = tmp_path / f"workers{workers}"
+        command = ["expert", "run", "--objects", str(block_folder), "--episodes", "3"]
+        assert main([*command, "--no-progress", "--workers", str(workers), "--out", str(out)]) == 0
+        result = json.loads((out / "results.json").read_text())
+        result["episodes"] = (out / "episodes.csv").read_text()
+        return {k: v for k, v in result.items() if k != "command"}
+
+    one, two = run(1), run(2)
+    yaws = [line.split(",")[1] for line in two["episodes"].splitlines()[1:]]
+    assert yaws == ["0.0", "90.0", "180.0"]  # in protocol order
+    assert two == one
+
+
 def test_an_interrupted_expert_run_resumes_from_its_journal(
     block_folder: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -322,6 +322,17 @@ def test_exported_policy_evaluates_like_its_run(smoke_run, tmp_path, capsys):
     assert TrainedPolicy(smoke_run).env_options["object"] == ["mug"]  # a run uses the library's
 
 
+def test_a_trained_policy_evaluated_in_two_processes_gives_the_results_of_one(smoke_run, capsys):
+    from graff.cli import main
+
+    args = ["evaluate", str(smoke_run), "--episodes", "2", "--json", "--no-progress"]
+    capsys.readouterr()
+    assert main([*args, "--workers", "1"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert main([*args, "--workers", "2"]) == 0
+    assert json.loads(capsys.readouterr().out) == one
+
+
 def _parameters(model_path: Path) -> dict[str, torch.Tensor]:
     return PPO.load(model_path, device="cpu").policy.state_dict()
 

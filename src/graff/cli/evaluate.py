@@ -35,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--affordance-source", choices=("ground_truth", "predicted"))
     parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
     add_protocol_options(parser)
+    add_workers_option(parser)
     add_task_options(parser)
     parser.add_argument("--out", type=Path, help="write results.json and episodes.csv here")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -123,6 +124,14 @@ def add_protocol_options(
         parser, EvalConfig, EVAL_FIELDS, defaults=defaults,
         choices={"stability_protocol": metrics.STABILITY_PROTOCOLS},
         metavars={"functional_threshold": "M"},
+    )  # fmt: skip
+
+
+def add_workers_option(parser: argparse.ArgumentParser) -> None:
+    """``--workers N``: episodes in N processes (the results do not depend on N)."""
+    parser.add_argument(
+        "--workers", type=int, default=1, metavar="N",
+        help="run the episodes in N processes; the results are the same for any N (1)",
     )  # fmt: skip
 
 
@@ -223,7 +232,9 @@ def _evaluate(args: argparse.Namespace) -> int:
             journal = open_journal(
                 args.out, len(results), {"policy": spec}, objects, config, options
             )
-            evaluation = evaluate(make_policy, objects, options, config, progress, journal)
+            evaluation = evaluate(
+                make_policy, objects, options, config, progress, journal, args.workers
+            )
             result = {"policy": spec, **evaluation.to_json()}
             journals.append(journal)
         results.append(result)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
-from graff.cli.evaluate import add_protocol_options
+from graff.cli.evaluate import add_protocol_options, add_workers_option
 from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
 
@@ -67,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--mass", type=float, default=None, help="object mass in kg (default: the object's)"
     )
     add_protocol_options(run, defaults=_expert_protocol())
+    add_workers_option(run)
     add_task_options(run)
     add_config_options(run, ExpertConfig, EXPERT_FIELDS, metavars={"rehearsals": "N"})
     run.add_argument(
@@ -108,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
         **label,
         **evaluate(
             lambda env: ScriptedExpert(env, expert), args.objects, options, config,
-            progress=not args.no_progress, journal=journal,
+            progress=not args.no_progress, journal=journal, workers=args.workers,
         ).to_json(),
     }  # fmt: skip
     if args.out:

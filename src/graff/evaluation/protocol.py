@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import itertools
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -202,47 +202,118 @@ def evaluate(
     config: EvalConfig | None = None,
     progress: bool = True,
     journal: EpisodeJournal | None = None,
+    workers: int = 1,
 ) -> Evaluation:
     """Evaluate a policy on each object: per-object metrics, their mean and the episodes.
 
     Objects are names (as ``resolve_object`` takes them) or assets; all are resolved before
     the first episode, so a bad name is an error at once. With a ``journal``, episodes it
     holds are reused and each new episode is recorded in it as it ends, so an interrupted
-    evaluation resumes where it stopped.
+    evaluation resumes where it stopped. With ``workers`` > 1 the episodes run in that many
+    forked processes; an episode depends only on its object, seed and yaw, so the results
+    are those of one process.
     """
     config = config or EvalConfig()
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     env_options = {k: v for k, v in (env_options or {}).items() if k != "object"}
     # Resolve every object first: a misspelt fifth object fails now, not after four objects.
     root = env_options.get("contactdb_root")
     assets = [resolve_object(name, contactdb_root=root) for name in objects]
+    plan = [
+        (index, config.seed + k, float(yaw))
+        for index, asset in enumerate(assets)
+        for k, yaw in enumerate(
+            protocol_yaws(asset, config.episodes, env_options.get("yaw_range_deg"))
+        )
+    ]
+    done: dict[tuple[int, int], metrics.EpisodeOutcome] = {}
+    for index, seed, _ in plan:
+        outcome = journal.get(assets[index].name, seed) if journal is not None else None
+        if outcome is not None:
+            done[index, seed] = outcome
+    todo = [episode for episode in plan if (episode[0], episode[1]) not in done]
+    bar = tqdm(total=len(plan), desc="evaluate", disable=not progress, unit="ep")
+    bar.update(len(done))
+    episode_runner = _EpisodeRunner(make_policy, assets, env_options, config)
+    try:
+        for index, seed, outcome in _run_episodes(episode_runner, todo, workers):
+            done[index, seed] = outcome
+            if journal is not None:
+                journal.add(outcome)
+            bar.update()
+    finally:
+        episode_runner.close()
+        bar.close()
     per_object: dict[str, metrics.GraspMetrics] = {}
     episodes: list[metrics.EpisodeOutcome] = []
-    bar = tqdm(
-        total=len(objects) * config.episodes, desc="evaluate", disable=not progress, unit="ep"
-    )
-    for asset in assets:
-        yaws = protocol_yaws(asset, config.episodes, env_options.get("yaw_range_deg"))
-        env: gym.Env | None = None  # built only if the journal lacks an episode
-        outcomes = []
-        for k, yaw in enumerate(yaws):
-            seed = config.seed + k
-            outcome = journal.get(asset.name, seed) if journal is not None else None
-            if outcome is None:
-                if env is None:
-                    env = gym.make("graff/Grasp-v0", object=asset, **env_options)
-                    policy = make_policy(env)
-                outcome = run_episode(env, policy, seed, yaw, config)
-                if journal is not None:
-                    journal.add(outcome)
-            outcomes.append(outcome)
-            bar.update()
-        if env is not None:
-            env.close()
+    for index in range(len(assets)):
+        outcomes = [done[i, seed] for i, seed, _ in plan if i == index]
         per_object[outcomes[0].object] = metrics.summarise(outcomes)
         episodes.extend(outcomes)
-    bar.close()
     mean = metrics.mean_metrics(list(per_object.values()))
     return Evaluation(per_object, mean, episodes, config, env_options)
+
+
+class _EpisodeRunner:
+    """Runs protocol episodes, keeping one env (and its policy) for the object last run."""
+
+    def __init__(
+        self,
+        make_policy: PolicyFactory,
+        assets: Sequence[ObjectAsset],
+        env_options: dict[str, Any],
+        config: EvalConfig,
+    ) -> None:
+        self.make_policy, self.assets = make_policy, assets
+        self.env_options, self.config = env_options, config
+        self._index: int | None = None
+        self._env: gym.Env | None = None
+        self._policy: Policy | None = None
+
+    def __call__(self, episode: tuple[int, int, float]) -> tuple[int, int, metrics.EpisodeOutcome]:
+        index, seed, yaw = episode
+        if index != self._index or self._env is None:
+            self.close()
+            self._env = gym.make("graff/Grasp-v0", object=self.assets[index], **self.env_options)
+            self._policy = self.make_policy(self._env)
+            self._index = index
+        assert self._policy is not None
+        return index, seed, run_episode(self._env, self._policy, seed, yaw, self.config)
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+        self._env, self._policy, self._index = None, None, None
+
+
+_worker_runner: _EpisodeRunner | None = None
+"""A forked evaluation worker's runner (inherited from the parent at fork)."""
+
+
+def _worker_episode(episode: tuple[int, int, float]) -> tuple[int, int, metrics.EpisodeOutcome]:
+    assert _worker_runner is not None
+    return _worker_runner(episode)
+
+
+def _run_episodes(
+    runner: _EpisodeRunner, todo: list[tuple[int, int, float]], workers: int
+) -> Iterator[tuple[int, int, metrics.EpisodeOutcome]]:
+    """Each episode of ``todo`` as it finishes, in this process or in ``workers`` forked ones
+    (fork: the policy factory, often a closure, is inherited rather than pickled)."""
+    global _worker_runner
+    if workers == 1 or len(todo) <= 1:
+        yield from map(runner, todo)
+        return
+    import multiprocessing
+
+    _worker_runner = runner
+    try:
+        context = multiprocessing.get_context("fork")
+        with context.Pool(min(workers, len(todo))) as pool:
+            yield from pool.imap_unordered(_worker_episode, todo)
+    finally:
+        _worker_runner = None
 
 
 def mean_and_std_over_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
