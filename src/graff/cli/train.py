@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from graff.cli.evaluate import add_workers_option
 from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
 from graff.policy.config import NETWORKS, PRESETS, VARIANTS, PPOConfig, TrainConfig
@@ -118,6 +119,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(cached in RUN/evaluations/) and report the env steps to 30 %% success",
     )  # fmt: skip
     curve.add_argument("--eval-seed", type=int, default=0, help="evaluation seed (0)")
+    add_workers_option(curve)
     curve.add_argument("--no-progress", action="store_true", help="no progress bar")
     curve.set_defaults(func=_curve)
 
@@ -154,7 +156,9 @@ def _add_evaluations(results: dict[str, dict], args: argparse.Namespace) -> None
 
     config = EvalConfig(episodes=args.evaluate, seed=args.eval_seed)
     for run, result in results.items():
-        evaluations = evaluate_checkpoints(run, config, progress=not args.no_progress)
+        evaluations = evaluate_checkpoints(
+            run, config, progress=not args.no_progress, workers=args.workers
+        )
         result["evaluations"] = {str(step): row for step, row in evaluations.items()}
         result[STEPS_TO_SUCCESS_KEY] = steps_to_success(evaluations, SUCCESS_LEVEL)
 

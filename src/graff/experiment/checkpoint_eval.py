@@ -48,8 +48,10 @@ def evaluate_checkpoints(
     config: EvalConfig,
     objects: list[str] | None = None,
     progress: bool = False,
+    workers: int = 1,
 ) -> dict[int, dict[str, Any]]:
-    """The protocol's mean metrics for each checkpoint of ``run`` (env steps -> metrics).
+    """The protocol's mean metrics for each checkpoint of ``run`` (env steps -> metrics),
+    the episodes in ``workers`` processes.
 
     Objects default to the run's training objects. Results are cached in
     ``RUN/evaluations/`` under a name holding the step, the episode count and the seed; a
@@ -68,7 +70,7 @@ def evaluate_checkpoints(
                 continue
         make_policy, trained = policy_factory(str(checkpoint))
         names = objects or list(trained.get("object", ["mug"]))
-        evaluation = evaluate(make_policy, names, trained, config, progress)
+        evaluation = evaluate(make_policy, names, trained, config, progress, workers=workers)
         result = evaluation.to_json()
         write_json(path, {**settings, "checkpoint": str(checkpoint), "mean": result["mean"],
                           "per_object": result["per_object"]})  # fmt: skip
