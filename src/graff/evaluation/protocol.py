@@ -247,8 +247,8 @@ def evaluate(
         bar.close()
     per_object: dict[str, metrics.GraspMetrics] = {}
     episodes: list[metrics.EpisodeOutcome] = []
-    for index in range(len(assets)):
-        outcomes = [done[i, seed] for i, seed, _ in plan if i == index]
+    for index, group in itertools.groupby(plan, key=lambda episode: episode[0]):
+        outcomes = [done[index, seed] for _, seed, _ in group]
         per_object[outcomes[0].object] = metrics.summarise(outcomes)
         episodes.extend(outcomes)
     mean = metrics.mean_metrics(list(per_object.values()))

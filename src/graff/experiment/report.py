@@ -13,7 +13,7 @@ import csv
 import logging
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import matplotlib
 
@@ -23,6 +23,9 @@ import numpy as np
 
 from graff.experiment.checkpoint_eval import SUCCESS_LEVEL, samples_to_level
 from graff.io import atomic_write, read_json, save_png
+
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
 
 logger = logging.getLogger(__name__)
 
@@ -219,7 +222,7 @@ def record_videos(
         options = {k: v for k, v in options.items() if k != "object"}
         env = gym.make("graff/Grasp-v0", object=obj, render_mode="rgb_array", **options)
         policy = make_policy(env)
-        asset = env.unwrapped.asset  # type: ignore[attr-defined]
+        asset = cast("GraspEnv", env.unwrapped).asset
         yaws = protocol_yaws(asset, episodes, options.get("yaw_range_deg"))
         for k, yaw in enumerate(yaws):
             stem = folder / "videos" / f"{method}-{obj}-{k}"

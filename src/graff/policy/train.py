@@ -19,6 +19,7 @@ and random-number generator states.
 
 from __future__ import annotations
 
+import copy
 import csv
 import logging
 import pickle
@@ -40,6 +41,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from graff.io import atomic_write, command_line, read_json, write_json
 from graff.io import versions as package_versions
+from graff.policy.agent import PolicyMismatchError, TrainedPolicy
 from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
@@ -403,7 +405,7 @@ def train(
         )
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
-    start = None if init is None else _init_policy(init)
+    start = None if init is None else TrainedPolicy(init)
     set_random_seed(config.seed)
     # Before any torch op: the initial weights' orthogonal init differs in its last bits
     # with the number of threads, so a same-seed run is only identical with the same count.
@@ -413,11 +415,7 @@ def train(
     try:
         if start is not None:
             _check_init(start, venv, config)
-    except BaseException:
-        venv.close()
-        raise
-    apply_curricula(venv, config, 0)
-    try:
+        apply_curricula(venv, config, 0)
         run.mkdir(parents=True, exist_ok=True)
         write_json(
             run / "config.json",
@@ -440,18 +438,9 @@ def train(
     return learn(model, config, run, progress, reset=True)
 
 
-def _init_policy(init: str | Path) -> Any:
-    """The trained policy a run starts from (``graff train --init``)."""
-    from graff.policy.agent import TrainedPolicy
-
-    return TrainedPolicy(init)
-
-
-def _check_init(start: Any, venv: VecNormalize, config: TrainConfig) -> None:
+def _check_init(start: TrainedPolicy, venv: VecNormalize, config: TrainConfig) -> None:
     """Raise ``PolicyMismatchError`` unless ``start`` fits the run's observations and network."""
-    from graff.policy.agent import PolicyMismatchError
-
-    start.check_compatible(venv.observation_space)
+    start.check_compatible(cast(gym.spaces.Dict, venv.observation_space))
     saved = start.config.get("train", {}).get("ppo", {})
     mine = config.ppo
     for name in ("network", "net_width"):
@@ -462,10 +451,8 @@ def _check_init(start: Any, venv: VecNormalize, config: TrainConfig) -> None:
             )
 
 
-def _start_from(model: PPO, venv: VecNormalize, start: Any) -> None:
+def _start_from(model: PPO, venv: VecNormalize, start: TrainedPolicy) -> None:
     """Copy ``start``'s weights into ``model`` and its observation statistics into ``venv``."""
-    import copy
-
     model.policy.load_state_dict(start.model.policy.state_dict())
     if start.obs_rms is not None and venv.norm_obs:
         venv.obs_rms = copy.deepcopy(start.obs_rms)
