@@ -11,7 +11,7 @@ import torch
 
 from graff.affordance.config import PRESETS
 from graff.affordance.dataset import SplitData
-from graff.affordance.evaluate import score
+from graff.affordance.evaluate import score, stride_ceiling
 from graff.affordance.model import (
     build_model,
     dice_loss,
@@ -64,6 +64,17 @@ def test_score_averages_images_then_objects_and_skips_empty_pairs():
     assert result["per_object_pooled"]["a"] == pytest.approx(24 / 40)
 
 
+def test_stride_ceiling_keeps_blocks_and_loses_thin_strips():
+    block = square(size=16, r0=4, r1=12, c0=4, c1=12)  # aligned with the 4-px cells
+    strip = square(size=16, r0=0, r1=16, c0=5, c1=6)  # 1 px wide: under half of every cell
+    ceiling = stride_ceiling(np.stack([block, strip]), stride=4)
+    assert iou(ceiling[0], block) > 0.7  # the bilinear edge rounds the corners only
+    assert not ceiling[1].any()
+    assert (stride_ceiling(block[None], stride=1)[0] == block).all()
+    with pytest.raises(ValueError, match="must divide"):
+        stride_ceiling(block[None], stride=3)
+
+
 def test_presets_are_the_paper_and_a_cpu_configuration():
     paper, cpu = PRESETS["paper"], PRESETS["cpu"]
     assert (paper.model.encoder, paper.loss, paper.lr, paper.batch_size, paper.epochs) == (
@@ -104,6 +115,26 @@ def test_resume_with_another_configuration_is_refused(tiny_data, tiny_run):
     other = replace(TINY_TRAIN, lr=0.5)
     with pytest.raises(ValueError, match="another configuration"):
         train(tiny_data, tiny_run, other, resume=True, progress=False)
+
+
+@pytest.mark.parametrize("stride", [2, 1])
+def test_refined_fpn_predicts_at_input_size_and_round_trips(stride, tmp_path):
+    config = replace(TINY_MODEL, output_stride=stride)
+    torch.manual_seed(0)
+    model = build_model(config)
+    x = torch.randn(2, 3, 64, 64)
+    logits = model(x)
+    assert logits.shape == (2, 1, 64, 64)
+    logits.mean().backward()
+    assert all(p.grad is not None for p in model.refine.parameters())
+    path = tmp_path / "refined.pt"
+    save_checkpoint(path, {"model_config": asdict(config), "model": model.state_dict()})
+    loaded, loaded_config = load_model(path)
+    assert loaded_config.output_stride == stride
+    model.eval()
+    torch.testing.assert_close(loaded(x), model(x))
+    with pytest.raises(ValueError, match="output_stride must be one of 4, 2, 1"):
+        replace(TINY_MODEL, output_stride=8)
 
 
 def test_checkpoint_of_another_architecture_is_a_clear_error(tmp_path):

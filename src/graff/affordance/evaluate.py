@@ -5,6 +5,11 @@ images where neither the truth nor the prediction has a pixel (the affordance re
 hidden and correctly predicted absent) are left out rather than counted as 1. ``mean_iou``
 is the unweighted mean over objects. ``pooled_iou`` (intersection over union summed over
 all images of the object) is reported beside it.
+
+:func:`stride_ceiling` estimates what the FPN's output resolution alone allows: the FPN
+predicts at a quarter of its input resolution (:data:`~graff.affordance.model.FPN_STRIDE`)
+and upsamples bilinearly, so regions a few pixels wide (a phone's edge, a cup's fingertip
+spots) cannot be drawn exactly even by a perfect model.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graff.affordance.model import Predictor, iou
+from graff.affordance.model import FPN_STRIDE, Predictor, iou
 from graff.affordance.storage import SplitData, load_split
 from graff.io import save_png
 
@@ -43,6 +48,26 @@ def score(preds: np.ndarray, data: SplitData) -> dict:
         "per_object_pooled": pooled,
         "images": len(data),
     }
+
+
+def stride_ceiling(masks: np.ndarray, stride: int = FPN_STRIDE) -> np.ndarray:
+    """The true masks (N, S, S) as a perfect predictor at ``stride`` would draw them.
+
+    Each mask is averaged over ``stride`` x ``stride`` cells (the perfect low-resolution
+    probability), upsampled bilinearly to full size as the FPN's output is, and thresholded
+    at 0.5. :func:`score` of the result estimates the IoU that resolution caps a model at.
+    """
+    import torch
+    import torch.nn.functional as F
+
+    if stride < 1 or masks.shape[-1] % stride or masks.shape[-2] % stride:
+        raise ValueError(f"stride {stride} must divide the mask size {masks.shape[-2:]}")
+    if stride == 1:
+        return masks.astype(bool)
+    truth = torch.from_numpy(np.asarray(masks, dtype=np.float32)).unsqueeze(1)
+    low = F.avg_pool2d(truth, stride)
+    high = F.interpolate(low, scale_factor=stride, mode="bilinear", align_corners=False)
+    return (high[:, 0] > 0.5).numpy()
 
 
 def evaluate(

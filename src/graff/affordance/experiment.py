@@ -8,8 +8,10 @@
 2. render evaluation sets: the built-in *novel* categories, unseen instances of the seen
    ones and, for a built-in model when found, the ContactDB objects, all in test;
 3. train the preset on the training set;
-4. score the best checkpoint on its own test and train splits and each evaluation set;
-   write the results JSON (IoU, training time, sizes) and a figure of predictions vs. truth.
+4. score the best checkpoint on its own test and train splits and each evaluation set, and
+   the test masks as a perfect model at the FPN's output stride would draw them
+   (``test_stride_ceiling``); write the results JSON (IoU, training time, sizes) and a
+   figure of predictions vs. truth.
 
 Every step resumes: rendering skips finished samples, training continues from ``last.pt``.
 """
@@ -23,7 +25,7 @@ from typing import Any
 from graff import __version__
 from graff.affordance.config import HELD_OUT_INSTANCES, Experiment, preset
 from graff.affordance.dataset import expand_objects, render_dataset
-from graff.affordance.evaluate import evaluate, pick_examples, save_figure
+from graff.affordance.evaluate import evaluate, pick_examples, save_figure, score, stride_ceiling
 from graff.affordance.train import train
 from graff.io import command_line, write_json
 from graff.objects.contactdb import contactdb_names
@@ -115,6 +117,9 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     ):
         scores, data, preds = evaluate(checkpoint, data_dir, split)
         results[name] = scores
+        if name == "test":
+            ceiling = score(stride_ceiling(data.masks, config.model.output_stride), data)
+            results["test_stride_ceiling"] = {k: ceiling[k] for k in ("mean_iou", "per_object")}
         if name != "train":
             panels.append((data, preds, pick_examples(data, preds)))
     results["figure"] = str(save_figure(out / "predictions.png", panels, columns=4))
