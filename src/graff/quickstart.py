@@ -52,7 +52,7 @@ class QuickstartConfig:
     """``sample``: new views of the training objects (the paper's ContactDB protocol; fast);
     ``instance``: held-out instances of each category (harder, needs ~10 instances)."""
     affordance_preset: str = "cpu"
-    affordance_epochs: int | None = 16
+    affordance_epochs: int | None = 12
     methods: tuple[str, ...] = ("graff", "com", "none", "expert")
     """Trained methods, plus the scripted expert as a reference (evaluated, not trained)."""
     policy_objects: tuple[str, ...] = SEEN

@@ -2,10 +2,17 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from graff.affordance import experiment as exp
 from graff.affordance.experiment import Experiment, reproduce
+from graff.affordance.storage import SplitData
+
+ONE_SAMPLE = SplitData(
+    np.zeros((1, 8, 8, 3), np.uint8), np.ones((1, 8, 8), bool),
+    [{"object": "a", "object_split": "seen"}],
+)  # fmt: skip
 
 
 @pytest.fixture
@@ -20,7 +27,7 @@ def fake_stage(monkeypatch, tmp_path):
 
     def evaluate(checkpoint, data_dir, split):
         scored.append((Path(data_dir).name, split))
-        return {"mean_iou": 0.5}, None, None
+        return {"mean_iou": 0.5}, ONE_SAMPLE, None
 
     monkeypatch.setattr(exp, "render_dataset", render)
     monkeypatch.setattr(exp, "train", lambda *a, **k: {"train_time_s": 1.0, "best_val_iou": 0.5})
@@ -46,6 +53,17 @@ def test_builtin_model_is_scored_on_its_splits_and_every_evaluation_set(fake_sta
     assert "seen-object-1" in held_out and not any(name.endswith("-0") for name in held_out)
     assert {"test", "train", "novel", "instances", "contactdb"} <= set(results)
     assert (tmp / "r.json").exists()
+
+
+def test_training_views_are_shared_by_the_objects_unless_given(fake_stage) -> None:
+    rendered, _, tmp = fake_stage
+    results = reproduce(Experiment(), tmp / "x", tmp / "r.json")
+    assert rendered["seen"]["n_per_object"] == exp.TRAIN_VIEWS  # one (fake) object
+    assert results["experiment"]["per_object"] == exp.TRAIN_VIEWS
+    # A full 8x8 mask survives the stride-4 resolution exactly.
+    assert results["test_stride_ceiling"]["mean_iou"] == 1.0
+    results = reproduce(Experiment(per_object=7), tmp / "y", tmp / "r.json")
+    assert rendered["seen"]["n_per_object"] == 7 and results["experiment"]["per_object"] == 7
 
 
 def test_contactdb_model_trains_on_the_scans_split_by_view(fake_stage) -> None:

@@ -81,7 +81,7 @@ def test_presets_are_the_paper_and_a_cpu_configuration():
         "resnet50", "dice", 1e-4, 8, 20,
     )  # fmt: skip
     assert paper.model.encoder_weights is None  # ImageNet weights only on request
-    assert cpu.model.encoder_weights is None and cpu.model.image_size == 128
+    assert cpu.model.encoder_weights is None and cpu.model.image_size == 256
 
 
 def test_training_lowers_the_loss_and_keeps_the_best_checkpoint(tiny_run):
@@ -96,6 +96,19 @@ def test_training_lowers_the_loss_and_keeps_the_best_checkpoint(tiny_run):
     assert list((tiny_run / "tb").iterdir())  # TensorBoard event file
     model, config = load_model(tiny_run / "best.pt")
     assert config == TINY_MODEL and not model.training
+
+
+def test_bf16_training_follows_the_fp32_run_closely(tiny_data, tiny_run, tmp_path):
+    bf16 = replace(TINY_TRAIN, precision="bf16")
+    train(tiny_data, tmp_path / "bf16", bf16, progress=False)
+    ours = json.loads((tmp_path / "bf16" / "history.json").read_text())["history"]
+    theirs = json.loads((tiny_run / "history.json").read_text())["history"]
+    first, reference = ours[0]["train_loss"], theirs[0]["train_loss"]
+    assert first == pytest.approx(reference, rel=0.05)  # same weights, data and order
+    assert first != reference  # the forward pass really ran in bfloat16
+    assert ours[-1]["train_loss"] < first
+    with pytest.raises(ValueError, match="unknown precision 'fp16'"):
+        replace(TINY_TRAIN, precision="fp16")
 
 
 def test_resumed_training_matches_an_uninterrupted_run(tiny_data, tiny_run, tmp_path):

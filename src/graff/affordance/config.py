@@ -11,6 +11,7 @@ from pathlib import Path
 LOSSES = ("dice", "dice+bce")
 LR_SCHEDULES = ("constant", "cosine")
 OUTPUT_STRIDES = (4, 2, 1)
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,9 @@ class TrainConfig:
         flip: random horizontal flips of the training images (and masks).
         seed: seeds the initial weights, the data order and the flips.
         threads: torch CPU threads.
+        precision: ``"fp32"``, or ``"bf16"``: the forward pass under CPU autocast to
+            bfloat16 (weights, optimiser and loss stay float32). bf16 is fast only on CPUs with
+            AVX512-BF16 or AMX; elsewhere it is emulated and slower.
         threshold: probability above which a pixel counts as affordance (validation).
     """
 
@@ -75,6 +79,7 @@ class TrainConfig:
     flip: bool = True
     seed: int = 0
     threads: int = 2
+    precision: str = "fp32"
     threshold: float = 0.5
 
     def __post_init__(self) -> None:
@@ -82,6 +87,9 @@ class TrainConfig:
             object.__setattr__(self, "model", ModelConfig(**self.model))
         if self.loss not in LOSSES:
             raise ValueError(f"unknown loss {self.loss!r}; allowed: {', '.join(LOSSES)}")
+        if self.precision not in PRECISIONS:
+            allowed = ", ".join(PRECISIONS)
+            raise ValueError(f"unknown precision {self.precision!r}; allowed: {allowed}")
         if self.lr_schedule not in LR_SCHEDULES:
             allowed = ", ".join(LR_SCHEDULES)
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; allowed: {allowed}")
@@ -95,19 +103,20 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(
         model=ModelConfig(encoder="resnet50", image_size=256), lr=1e-4, batch_size=8, epochs=20
     ),
-    # Trains from scratch on two shared CPU cores: MobileNet-V2 encoder (a third of
-    # ResNet-18's step time), an FPN head, 128-pixel crops, one torch thread, the learning
-    # rate decayed to 0 over the run (README: "Stage I on a CPU").
+    # Trains from scratch on two CPU cores: ResNet-18 encoder, the paper's 256-pixel input
+    # (at 128 pixels the FPN's stride-4 output cannot draw thin contact regions: README,
+    # "Stage I on a CPU"), bfloat16 autocast, the learning rate decayed to 0 over the run.
     "cpu": TrainConfig(
         model=ModelConfig(
-            encoder="mobilenet_v2", image_size=128, pyramid_channels=128, segmentation_channels=64
+            encoder="resnet18", image_size=256, pyramid_channels=128, segmentation_channels=64
         ),
         loss="dice+bce",
         lr=1e-3,
         lr_schedule="cosine",
         batch_size=8,
-        epochs=30,
-        threads=1,
+        epochs=22,
+        threads=2,
+        precision="bf16",
     ),
 }
 """Named configurations (``--preset``)."""
@@ -124,6 +133,8 @@ SEEN_SPLITS = ("instance", "sample")
 """Split rules of the seen set (the evaluation sets are all test)."""
 TRAIN_SETS = ("builtin", "contactdb")
 """What the model trains on: the built-in seen categories or the ContactDB scans."""
+TRAIN_VIEWS = 1200
+"""Rendered views of the whole training set by default (split 80:10:10)."""
 HELD_OUT_INSTANCES = 3
 """Unseen instances (seeds 1, 2, 3) of each built-in seen category in the instances set."""
 
@@ -137,7 +148,9 @@ class Experiment:
         train_on: ``"builtin"`` (the seen categories) or ``"contactdb"`` (the real scans,
             split 80:10:10 by view as the paper splits its 16 objects).
         epochs: training epochs (None: the preset's).
-        per_object: training-set samples per object (spread over its instances).
+        per_object: training-set samples per object (spread over its instances); None:
+            1,200 views in all (``TRAIN_VIEWS``) shared equally by the objects, so a model
+            trains as long on the 16 built-in categories as on the 12 ContactDB scans.
         instances: instances (seeds) of each seen category.
         split: split rule of the built-in seen set, ``"instance"`` or ``"sample"``.
         eval_per_object: samples per object of the evaluation sets.
@@ -152,7 +165,7 @@ class Experiment:
     preset: str = "cpu"
     train_on: str = "builtin"
     epochs: int | None = None
-    per_object: int = 80
+    per_object: int | None = None
     instances: int = 1
     split: str = "sample"
     eval_per_object: int = 20

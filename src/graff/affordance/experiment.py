@@ -18,12 +18,12 @@ Every step resumes: rendering skips finished samples, training continues from ``
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 from graff import __version__
-from graff.affordance.config import HELD_OUT_INSTANCES, Experiment, preset
+from graff.affordance.config import HELD_OUT_INSTANCES, TRAIN_VIEWS, Experiment, preset
 from graff.affordance.dataset import expand_objects, render_dataset
 from graff.affordance.evaluate import evaluate, pick_examples, save_figure, score, stride_ceiling
 from graff.affordance.train import train
@@ -60,17 +60,21 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
                 "--contactdb-root)"
             )
         train_dir = out / "data" / "contactdb"
+        objects = expand_objects(["contactdb"], experiment.contactdb_root)
+        per_object = _per_object(experiment, len(objects))
         own = render_dataset(
-            expand_objects(["contactdb"], experiment.contactdb_root), train_dir, split="sample",
-            n_per_object=experiment.per_object, contactdb_root=experiment.contactdb_root,
-            **render,
+            objects, train_dir, split="sample", n_per_object=per_object,
+            contactdb_root=experiment.contactdb_root, **render,
         )  # fmt: skip
     else:
         train_dir = out / "data" / "seen"
+        objects = expand_objects(["seen"])
+        per_object = _per_object(experiment, len(objects))
         own = render_dataset(
-            expand_objects(["seen"]), train_dir, split=experiment.split,
-            n_per_object=experiment.per_object, instances=experiment.instances, **render,
+            objects, train_dir, split=experiment.split, n_per_object=per_object,
+            instances=experiment.instances, **render,
         )  # fmt: skip
+    experiment = replace(experiment, per_object=per_object)  # recorded as resolved
     sets = {"own": own}
     sets["novel"] = render_dataset(
         expand_objects(["novel"]), out / "data" / "novel", instances=experiment.eval_instances,
@@ -125,3 +129,10 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     results["figure"] = str(save_figure(out / "predictions.png", panels, columns=4))
     write_json(results_path, results)
     return results
+
+
+def _per_object(experiment: Experiment, objects: int) -> int:
+    """Training views per object: the experiment's, or :data:`TRAIN_VIEWS` shared."""
+    if experiment.per_object is not None:
+        return experiment.per_object
+    return max(1, TRAIN_VIEWS // objects)

@@ -72,7 +72,9 @@ def train(
 
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)
-    model = build_model(config.model)
+    model = build_model(config.model).to(memory_format=torch.channels_last)
+    if config.precision == "bf16" and not native_bf16():
+        logger.warning("this CPU has no native bfloat16 (AVX512-BF16/AMX): bf16 will be slow")
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     generator = torch.Generator().manual_seed(config.seed)
     state: dict[str, Any] = {"epoch": 0, "best_iou": -1.0, "elapsed_s": 0.0, "history": []}
@@ -99,8 +101,9 @@ def train(
         bar = tqdm(batches, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress)
         for index in bar:
             x, y = _batch(train_data, index, config.flip, generator)
-            logits = model(x)
-            loss = _loss(config.loss, logits, y)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16"):
+                logits = model(x.contiguous(memory_format=torch.channels_last))
+            loss = _loss(config.loss, logits.float(), y)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -140,6 +143,14 @@ def train(
     }
     write_json(out / "summary.json", summary)
     return summary
+
+
+def native_bf16() -> bool:
+    """Whether oneDNN runs bfloat16 natively on this CPU (AVX512-BF16 or AMX)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
 
 
 def epoch_lr(config: TrainConfig, epoch: int) -> float:
