@@ -47,7 +47,13 @@ def test_manifest_records_split_cameras_and_version(tiny_data):
     sample = manifest["samples"][0]
     assert np.asarray(sample["camera"]["K"]).shape == (3, 3)
     assert np.asarray(sample["camera"]["rotation"]).shape == (3, 3)
-    assert 0.0 <= sample["yaw_deg"] <= 180.0
+    # Each object is posed as the grasping task starts it: within its own yaw range (the
+    # built-in mug's is 180-360 degrees, its handle turned towards the hand).
+    ranges = {r["object"]: resolve_object(r["object"]).yaw_range_deg for r in manifest["samples"]}
+    assert ranges["mug"] == (180.0, 360.0)
+    for record in manifest["samples"]:
+        low, high = ranges[record["object"]]
+        assert low <= record["yaw_deg"] <= high
 
 
 def test_same_seed_gives_the_same_data_with_any_worker_count(tiny_data, tiny_objects, tmp_path):

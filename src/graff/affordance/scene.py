@@ -1,6 +1,7 @@
 """Rendering one Stage I sample: an object's scene, a perturbed egocentric view, its mask.
 
-Each sample places one object instance on the table at a random yaw, perturbs the
+Each sample places one object instance on the table at a random yaw (by default from the
+object's own start-yaw range, as the grasping task places it), perturbs the
 egocentric camera (position and look-at point jittered by a few cm), sometimes poses the hand
 at random (it may then occlude the object) and recolours the object, renders the scene at
 high resolution and crops it around the object (see :mod:`graff.affordance.view`).
@@ -19,6 +20,7 @@ from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, rend
 from graff.objects.asset import ObjectAsset
 from graff.sim import entities
 from graff.sim.camera import RGBDRenderer
+from graff.sim.config import reset_yaw_range
 
 VIEW_CAMERA = "affordance_view"
 """The movable camera added to each scene for the perturbed egocentric views."""
@@ -35,7 +37,8 @@ class RenderConfig:
         image_size: side of the square crops written to disk (pixels).
         render_size: side of the full egocentric render the crop is cut from.
         crop_margin: crop half-width over the projected bounding-sphere radius.
-        yaw_range_deg: object yaw, uniform.
+        yaw_range_deg: object yaw (degrees), uniform; None: each object's own start-yaw
+            range, the poses the grasping task starts it in (``ObjectAsset.yaw_range_deg``).
         position_jitter_m: egocentric camera position offset, uniform per axis.
         look_jitter_m: offset of the point the camera looks at, uniform per axis.
         hand_pose_probability: chance of a random hand pose (raised arm, random fingers).
@@ -45,14 +48,15 @@ class RenderConfig:
     image_size: int = 128
     render_size: int = 480
     crop_margin: float = CROP_MARGIN
-    yaw_range_deg: tuple[float, float] = (0.0, 180.0)
+    yaw_range_deg: tuple[float, float] | None = None
     position_jitter_m: float = 0.04
     look_jitter_m: float = 0.03
     hand_pose_probability: float = 0.3
     recolour_probability: float = 0.5
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "yaw_range_deg", tuple(self.yaw_range_deg))
+        if self.yaw_range_deg is not None:
+            object.__setattr__(self, "yaw_range_deg", tuple(self.yaw_range_deg))
         if self.image_size < 8 or self.render_size < self.image_size:
             raise ValueError(
                 f"need 8 <= image_size <= render_size, got {self.image_size}, {self.render_size}"
@@ -101,7 +105,7 @@ class SceneRenderer:
     def render(self, rng: np.random.Generator) -> tuple[ObjectView, dict]:
         """Draw a random view, render it, and return it with its parameters."""
         cfg, model, data = self.config, self.model, self.data
-        yaw = float(rng.uniform(*cfg.yaw_range_deg))
+        yaw = float(rng.uniform(*reset_yaw_range(self.asset, cfg.yaw_range_deg)))
         position = self._ego_position + rng.uniform(-1, 1, 3) * cfg.position_jitter_m
         target = self._ego_target + rng.uniform(-1, 1, 3) * cfg.look_jitter_m
         hand_posed = bool(rng.random() < cfg.hand_pose_probability)
