@@ -148,6 +148,8 @@ class Experiment:
         train_on: ``"builtin"`` (the seen categories) or ``"contactdb"`` (the real scans,
             split 80:10:10 by view as the paper splits its 16 objects).
         epochs: training epochs (None: the preset's).
+        precision: ``fp32``, or ``bf16`` (fast on CPUs with AVX512-BF16 or AMX); None: the
+            preset's.
         per_object: training-set samples per object (spread over its instances); None:
             1,200 views in all (``TRAIN_VIEWS``) shared equally by the objects, so a model
             trains as long on the 16 built-in categories as on the 12 ContactDB scans.
@@ -165,6 +167,7 @@ class Experiment:
     preset: str = "cpu"
     train_on: str = "builtin"
     epochs: int | None = None
+    precision: str | None = None
     per_object: int | None = None
     instances: int = 1
     split: str = "sample"

@@ -40,7 +40,7 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     found, ``contactdb``.
     """
     out = Path(out_dir)
-    config = preset(experiment.preset, epochs=experiment.epochs)
+    config = preset(experiment.preset, epochs=experiment.epochs, precision=experiment.precision)
     size = config.model.image_size
     render: dict[str, Any] = {
         "seed": experiment.seed,

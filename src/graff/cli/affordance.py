@@ -9,6 +9,7 @@ from pathlib import Path
 from graff.affordance.config import (
     LOSSES,
     LR_SCHEDULES,
+    PRECISIONS,
     SEEN_SPLITS,
     TRAIN_SETS,
     Experiment,
@@ -17,10 +18,12 @@ from graff.affordance.config import (
 from graff.cli.objects import add_contactdb_option
 from graff.cli.options import add_config_options, overrides
 
-TRAIN_FIELDS = ("epochs", "seed", "threads", "lr", "lr_schedule", "batch_size", "loss")
+TRAIN_FIELDS = (
+    "epochs", "seed", "threads", "lr", "lr_schedule", "batch_size", "loss", "precision",
+)  # fmt: skip
 """Stage I ``TrainConfig`` fields ``graff affordance train`` offers as options."""
 EXPERIMENT_FIELDS = (
-    "train_on", "epochs", "per_object", "instances", "split", "eval_per_object",
+    "train_on", "epochs", "precision", "per_object", "instances", "split", "eval_per_object",
     "eval_instances", "workers", "seed",
 )  # fmt: skip
 """``Experiment`` fields ``graff affordance reproduce`` offers as options."""
@@ -75,7 +78,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="cpu: ResNet-18 from scratch, 256 px, bfloat16; paper: ResNet-50, 256 px",
     )
     add_config_options(train, TrainConfig, TRAIN_FIELDS, defaults="the preset's",
-                       choices={"loss": LOSSES, "lr_schedule": LR_SCHEDULES})  # fmt: skip
+                       choices={"loss": LOSSES, "lr_schedule": LR_SCHEDULES,
+                                "precision": PRECISIONS})  # fmt: skip
     train.add_argument(
         "--imagenet",
         action="store_true",
@@ -140,7 +144,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_config_options(
         reproduce, Experiment, EXPERIMENT_FIELDS, flags={"per_object": ("--per-object",)},
-        choices={"train_on": TRAIN_SETS, "split": SEEN_SPLITS},
+        choices={"train_on": TRAIN_SETS, "split": SEEN_SPLITS, "precision": PRECISIONS},
     )  # fmt: skip
     add_contactdb_option(reproduce)
     reproduce.set_defaults(func=_reproduce)
