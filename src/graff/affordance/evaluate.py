@@ -55,7 +55,8 @@ def stride_ceiling(masks: np.ndarray, stride: int = FPN_STRIDE) -> np.ndarray:
 
     Each mask is averaged over ``stride`` x ``stride`` cells (the perfect low-resolution
     probability), upsampled bilinearly to full size as the FPN's output is, and thresholded
-    at 0.5. :func:`score` of the result estimates the IoU that resolution caps a model at.
+    at 0.5. :func:`score` of the result estimates what that resolution allows; it is not a
+    strict bound, since a model's logits can be sharper than averaged probabilities.
     """
     import torch
     import torch.nn.functional as F
