@@ -130,26 +130,6 @@ def test_resume_with_another_configuration_is_refused(tiny_data, tiny_run):
         train(tiny_data, tiny_run, other, resume=True, progress=False)
 
 
-@pytest.mark.parametrize("stride", [2, 1])
-def test_refined_fpn_predicts_at_input_size_and_round_trips(stride, tmp_path):
-    config = replace(TINY_MODEL, output_stride=stride)
-    torch.manual_seed(0)
-    model = build_model(config)
-    x = torch.randn(2, 3, 64, 64)
-    logits = model(x)
-    assert logits.shape == (2, 1, 64, 64)
-    logits.mean().backward()
-    assert all(p.grad is not None for p in model.refine.parameters())
-    path = tmp_path / "refined.pt"
-    save_checkpoint(path, {"model_config": asdict(config), "model": model.state_dict()})
-    loaded, loaded_config = load_model(path)
-    assert loaded_config.output_stride == stride
-    model.eval()
-    torch.testing.assert_close(loaded(x), model(x))
-    with pytest.raises(ValueError, match="output_stride must be one of 4, 2, 1"):
-        replace(TINY_MODEL, output_stride=8)
-
-
 def test_checkpoint_of_another_architecture_is_a_clear_error(tmp_path):
     other = replace(TINY_MODEL, pyramid_channels=32)
     path = tmp_path / "other.pt"

@@ -10,7 +10,6 @@ from pathlib import Path
 
 LOSSES = ("dice", "dice+bce")
 LR_SCHEDULES = ("constant", "cosine")
-OUTPUT_STRIDES = (4, 2, 1)
 PRECISIONS = ("fp32", "bf16")
 
 
@@ -25,9 +24,6 @@ class ModelConfig:
         image_size: side of the square input (a multiple of 32).
         pyramid_channels: FPN pyramid width.
         segmentation_channels: width of the FPN segmentation head (a multiple of 32).
-        output_stride: resolution of the logits before the final bilinear upsampling: 4 is
-            the FPN as published (it predicts at 1/4 of the input); 2 or 1 adds refinement
-            stages with the encoder's finer features (:class:`graff.affordance.model.RefinedFPN`).
     """
 
     encoder: str = "resnet50"
@@ -35,12 +31,8 @@ class ModelConfig:
     image_size: int = 256
     pyramid_channels: int = 256
     segmentation_channels: int = 128
-    output_stride: int = 4
 
     def __post_init__(self) -> None:
-        if self.output_stride not in OUTPUT_STRIDES:
-            allowed = ", ".join(map(str, OUTPUT_STRIDES))
-            raise ValueError(f"output_stride must be one of {allowed}, got {self.output_stride}")
         if self.image_size % 32:
             raise ValueError(f"image_size must be a multiple of 32, got {self.image_size}")
         if self.segmentation_channels % 32:  # the FPN head normalises in groups of 32

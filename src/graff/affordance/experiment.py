@@ -122,7 +122,7 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
         scores, data, preds = evaluate(checkpoint, data_dir, split)
         results[name] = scores
         if name == "test":
-            ceiling = score(stride_ceiling(data.masks, config.model.output_stride), data)
+            ceiling = score(stride_ceiling(data.masks), data)
             results["test_stride_ceiling"] = {k: ceiling[k] for k in ("mean_iou", "per_object")}
         if name != "train":
             panels.append((data, preds, pick_examples(data, preds)))

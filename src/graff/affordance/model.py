@@ -30,70 +30,18 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def build_model(config: ModelConfig) -> nn.Module:
-    """The FPN for ``config`` (one output channel: affordance logits).
-
-    With ``config.output_stride`` 4 this is smp's FPN as is; 2 or 1 adds
-    :class:`RefinedFPN`'s refinement stages.
-    """
-    fpn = smp.FPN(
+    """The FPN for ``config`` (one output channel: affordance logits)."""
+    return smp.FPN(
         encoder_name=config.encoder,
         encoder_weights=config.encoder_weights,
         decoder_pyramid_channels=config.pyramid_channels,
         decoder_segmentation_channels=config.segmentation_channels,
         classes=1,
     )
-    if config.output_stride == FPN_STRIDE:
-        return fpn
-    return RefinedFPN(fpn, config.output_stride, config.segmentation_channels)
 
 
 FPN_STRIDE = 4
-"""The FPN merges its pyramid at 1/4 of the input resolution (P2)."""
-REFINE_CHANNELS = 32
-"""Width of each refinement stage of :class:`RefinedFPN`."""
-
-
-class RefinedFPN(nn.Module):
-    """An FPN whose merged stride-4 features are refined at finer strides before the logits.
-
-    Each stage doubles the resolution (bilinear), concatenates the encoder's features of
-    that stride (the stride-2 stage's, or the input image itself at stride 1) and applies a
-    3x3 convolution, group norm and ReLU, as U-Net's decoder does; a 1x1 convolution then
-    gives the logits, upsampled bilinearly to the input size if ``output_stride`` is 2.
-    The FPN's own segmentation head is dropped.
-    """
-
-    def __init__(self, fpn: smp.FPN, output_stride: int, segmentation_channels: int) -> None:
-        super().__init__()
-        self.encoder, self.decoder = fpn.encoder, fpn.decoder
-        encoder_channels = list(fpn.encoder.out_channels)
-        self.output_stride = output_stride
-        stages, width = [], segmentation_channels
-        for stride in (2, 1)[: {2: 1, 1: 2}[output_stride]]:
-            skip = encoder_channels[{2: 1, 1: 0}[stride]]
-            stages.append(
-                nn.Sequential(
-                    nn.Conv2d(width + skip, REFINE_CHANNELS, 3, padding=1, bias=False),
-                    nn.GroupNorm(8, REFINE_CHANNELS),
-                    nn.ReLU(inplace=True),
-                )
-            )
-            width = REFINE_CHANNELS
-        self.refine = nn.ModuleList(stages)
-        self.logits = nn.Conv2d(width, 1, 1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        features = self.encoder(x)
-        y = self.decoder(features)
-        for level, stage in zip((1, 0), self.refine, strict=False):
-            y = nn.functional.interpolate(y, scale_factor=2, mode="bilinear", align_corners=False)
-            y = stage(torch.cat([y, features[level]], dim=1))
-        y = self.logits(y)
-        if self.output_stride > 1:
-            y = nn.functional.interpolate(
-                y, scale_factor=self.output_stride, mode="bilinear", align_corners=False
-            )
-        return y
+"""The FPN merges its pyramid at 1/4 of the input resolution (P2) and upsamples from there."""
 
 
 def to_input(images: np.ndarray) -> torch.Tensor:
