@@ -122,6 +122,7 @@ def _affordance_sets(config: QuickstartConfig) -> dict[str, tuple[list[str], str
 
 
 def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
+    from graff.affordance.config import preset
     from graff.affordance.dataset import render_dataset
 
     counts = {}
@@ -134,6 +135,7 @@ def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
             instances=config.affordance_instances,
             split=split,
             workers=config.workers,
+            image_size=preset(config.affordance_preset).model.image_size,
         )
         counts[name] = manifest["counts"]
     return {"data": str(out / "affordance" / "data"), "counts": counts}

@@ -11,6 +11,8 @@ from pathlib import Path
 LOSSES = ("dice", "dice+bce")
 LR_SCHEDULES = ("constant", "cosine")
 PRECISIONS = ("fp32", "bf16")
+IMAGE_SIZE = 256
+"""Side (pixels) of the object-centred crops: both presets' input and rendering's default."""
 
 
 @dataclass(frozen=True)
@@ -28,7 +30,7 @@ class ModelConfig:
 
     encoder: str = "resnet50"
     encoder_weights: str | None = None
-    image_size: int = 256
+    image_size: int = IMAGE_SIZE
     pyramid_channels: int = 256
     segmentation_channels: int = 128
 
@@ -92,16 +94,12 @@ class TrainConfig:
 PRESETS: dict[str, TrainConfig] = {
     # GRAFF's Stage I: FPN-ResNet-50, Dice loss, Adam 1e-4, batch 8, 20 epochs. ImageNet
     # weights need a download: enable them with encoder_weights="imagenet" (--imagenet).
-    "paper": TrainConfig(
-        model=ModelConfig(encoder="resnet50", image_size=256), lr=1e-4, batch_size=8, epochs=20
-    ),
+    "paper": TrainConfig(model=ModelConfig(encoder="resnet50"), lr=1e-4, batch_size=8, epochs=20),
     # Trains from scratch on two CPU cores: ResNet-18 encoder, the paper's 256-pixel input
     # (at 128 pixels the FPN's stride-4 output cannot draw thin contact regions: README,
     # "Stage I on a CPU"), bfloat16 autocast, the learning rate decayed to 0 over the run.
     "cpu": TrainConfig(
-        model=ModelConfig(
-            encoder="resnet18", image_size=256, pyramid_channels=128, segmentation_channels=64
-        ),
+        model=ModelConfig(encoder="resnet18", pyramid_channels=128, segmentation_channels=64),
         loss="dice+bce",
         lr=1e-3,
         lr_schedule="cosine",

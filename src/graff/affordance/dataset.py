@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from graff import __version__
+from graff.affordance.config import IMAGE_SIZE
 from graff.affordance.files import write_png
 from graff.affordance.scene import RenderConfig, SceneRenderer
 from graff.affordance.storage import (
@@ -107,7 +108,7 @@ def render_dataset(
     out_dir: str | Path,
     n_per_object: int = 200,
     seed: int = 0,
-    image_size: int = 128,
+    image_size: int = IMAGE_SIZE,
     workers: int = 1,
     instances: int = 10,
     split: str = "instance",

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from graff.affordance.config import IMAGE_SIZE
 from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, render_object_view
 from graff.objects.asset import ObjectAsset
 from graff.sim import entities
@@ -45,7 +46,7 @@ class RenderConfig:
         recolour_probability: chance of a random object colour instead of its own.
     """
 
-    image_size: int = 128
+    image_size: int = IMAGE_SIZE
     render_size: int = 480
     crop_margin: float = CROP_MARGIN
     yaw_range_deg: tuple[float, float] | None = None
