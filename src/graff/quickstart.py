@@ -90,7 +90,7 @@ PRESETS: dict[str, QuickstartConfig] = {
 SECONDS_PER = {
     "instance": 1.0,  # build one object instance's scene and renderer
     "image": 0.03,  # render and write one (image, mask, depth) sample
-    "image_epoch": 0.03,  # one training image through the FPN, one epoch
+    "image_epoch": 0.07,  # one training image through the FPN, one epoch
     "policy_step": 1 / 450,  # one PPO env step, learning included (16 envs, 2 workers)
     "episode": 0.6,  # one evaluation episode with its stability test
     "video": 6.0,  # record one episode video
