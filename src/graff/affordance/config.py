@@ -96,8 +96,8 @@ PRESETS: dict[str, TrainConfig] = {
     # weights need a download: enable them with encoder_weights="imagenet" (--imagenet).
     "paper": TrainConfig(model=ModelConfig(encoder="resnet50"), lr=1e-4, batch_size=8, epochs=20),
     # Trains from scratch on two CPU cores: ResNet-18 encoder, the paper's 256-pixel input
-    # (at 128 pixels the FPN's stride-4 output cannot draw thin contact regions: README,
-    # "Stage I on a CPU"), bfloat16 autocast, the learning rate decayed to 0 over the run.
+    # (at 128 pixels the FPN's stride-4 output cannot draw thin contact regions: docs/notes.md,
+    # "Stage I at the paper's resolution"), bfloat16 autocast, the learning rate decayed to 0.
     "cpu": TrainConfig(
         model=ModelConfig(encoder="resnet18", pyramid_channels=128, segmentation_channels=64),
         loss="dice+bce",
