@@ -18,6 +18,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 
 from graff.affordance.model import FPN_STRIDE, Predictor, iou
 from graff.affordance.storage import SplitData, load_split
@@ -58,13 +60,8 @@ def stride_ceiling(masks: np.ndarray, stride: int = FPN_STRIDE) -> np.ndarray:
     at 0.5. :func:`score` of the result estimates what that resolution allows; it is not a
     strict bound, since a model's logits can be sharper than averaged probabilities.
     """
-    import torch
-    import torch.nn.functional as F
-
     if stride < 1 or masks.shape[-1] % stride or masks.shape[-2] % stride:
         raise ValueError(f"stride {stride} must divide the mask size {masks.shape[-2:]}")
-    if stride == 1:
-        return masks.astype(bool)
     truth = torch.from_numpy(np.asarray(masks, dtype=np.float32)).unsqueeze(1)
     low = F.avg_pool2d(truth, stride)
     high = F.interpolate(low, scale_factor=stride, mode="bilinear", align_corners=False)

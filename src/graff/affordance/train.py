@@ -101,13 +101,7 @@ def train(
         bar = tqdm(batches, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress)
         for index in bar:
             x, y = _batch(train_data, index, config.flip, generator)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16"):
-                logits = model(x.contiguous(memory_format=torch.channels_last))
-            loss = _loss(config.loss, logits.float(), y)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            losses.append(loss.item())
+            losses.append(train_step(model, optimiser, x, y, config))
             writer.add_scalar("train/loss", losses[-1], step)
             step += 1
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
@@ -143,6 +137,23 @@ def train(
     }
     write_json(out / "summary.json", summary)
     return summary
+
+
+def train_step(
+    model: torch.nn.Module,
+    optimiser: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    config: TrainConfig,
+) -> float:
+    """One optimiser step on a batch (channels-last, under ``config.precision``); the loss."""
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16"):
+        logits = model(x.contiguous(memory_format=torch.channels_last))
+    loss = _loss(config.loss, logits.float(), y)
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return loss.item()
 
 
 def native_bf16() -> bool:
