@@ -79,7 +79,7 @@ def _physics_stepper(env: gym.Env, actions: np.ndarray, seed: int = 0) -> _Stepp
     start_state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, base.data, start_state, spec)
     start_ctrl = base.data.ctrl.copy()
-    from graff.sim.grasp_env import delta_targets
+    from graff.sim.actions import delta_targets
 
     config: Any = getattr(base, "config", None)  # graff's env; Adroit's own has absolute targets
     delta = config is not None and config.action_mode == "delta"

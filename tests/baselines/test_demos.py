@@ -37,7 +37,7 @@ def _episode(rng: np.random.Generator, name: str = "cup", steps: int = 7) -> Dem
         },
         actions=rng.uniform(-1, 1, size=(steps, 30)).astype(np.float32),
         rewards=rng.normal(size=steps),
-        success=rng.random(steps) > 0.5,
+        held=rng.random(steps) > 0.5,
     )
 
 
@@ -48,7 +48,7 @@ def _assert_same(loaded: DemoEpisode, written: DemoEpisode) -> None:
     for key, value in written.observations.items():
         assert loaded.observations[key].dtype == value.dtype
         np.testing.assert_array_equal(loaded.observations[key], value)
-    for name in ("actions", "rewards", "success"):
+    for name in ("actions", "rewards", "held"):
         assert getattr(loaded, name).dtype == getattr(written, name).dtype
         np.testing.assert_array_equal(getattr(loaded, name), getattr(written, name))
 
@@ -100,7 +100,7 @@ def test_recorded_episode_is_a_success_and_replays_exactly(recorded):
     demos = load_demos(recorded)
     assert demos.attrs["expert"]["cup"]["successes"] == 1
     (episode,) = demos.episodes
-    assert len(episode) == 200 and episode.success[-50:].all()
+    assert len(episode) == 200 and episode.held[-50:].all()
     assert episode.executed_actions is None and demos.attrs["action_noise"] == 0
     assert demos.observation_shapes == {"proprio": (60,), "distances": (600,)}
     _assert_replays_exactly(episode)
@@ -112,7 +112,7 @@ def test_noisy_recording_labels_with_the_experts_actions(tmp_path, capsys):
     assert main([*args, "--action-noise", "0.05"]) == 0
     demos = load_demos(out)
     (episode,) = demos.episodes
-    assert demos.attrs["action_noise"] == 0.05 and episode.success[-50:].all()
+    assert demos.attrs["action_noise"] == 0.05 and episode.held[-50:].all()
     noise = episode.executed_actions - episode.actions
     assert 0.03 < noise.std() < 0.06  # clipping at the action bounds trims it a little
     _assert_replays_exactly(episode)  # the executed actions, not the labels, replay it

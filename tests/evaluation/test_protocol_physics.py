@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from graff.baselines.expert import ScriptedExpert
-from graff.evaluation.protocol import EvalConfig, run_episode, stability_test
+from graff.evaluation.protocol import EvalConfig, run_episode
+from graff.evaluation.stability import stability_test
 from graff.objects.asset import ObjectAsset
 from graff.objects.parts import Part, assemble, box, place
 from graff.sim.affordance_points import farthest_point_sampling
@@ -62,7 +63,7 @@ class DropAfterHeld:
         self.held = 0
 
     def act(self, obs):
-        self.held = self.held + 1 if self.env.last_info["success"] else self.held
+        self.held = self.held + 1 if self.env.last_info["held"] else self.held
         action = self.expert.act(obs)
         if self.held >= self.steps:
             base = self.env.unwrapped

@@ -9,6 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import graff  # noqa: F401
+from graff.evaluation.stability import perturb
 from graff.objects.asset import AssetError
 from graff.sim import entities
 from graff.sim.config import ConfigError
@@ -81,7 +82,7 @@ def test_an_object_knocked_off_lands_on_the_floor_and_the_episode_goes_on(block)
     for _ in range(120):
         _, reward, terminated, truncated, info = env.step(unwrapped.hold_action())
         assert not terminated and not truncated
-    assert info["fell"] and not info["success"]
+    assert info["fell"] and not info["held"]
     resting = unwrapped.data.qpos[adr + 2]
     assert resting == pytest.approx(entities.FLOOR_Z, abs=0.1)  # on the floor
     assert np.isfinite(reward) and reward < 0  # far from the affordance: penalised
@@ -129,12 +130,12 @@ def test_force_lift_registers_lifted_without_grab(block):
     env = make(block)
     env.reset(seed=0, options={"yaw": 0.0})
     unwrapped = env.unwrapped
-    assert unwrapped.perturb("+z", force=25.0, steps=15) == {"held": False, "held_steps": 0}
+    assert perturb(unwrapped, "+z", force=25.0, steps=15) == {"held": False, "held_steps": 0}
     body = unwrapped._world.object_body
     unwrapped.data.xfrc_applied[body, 2] = 25.0  # test-only lift: 1 kg weighs 9.81 N
     for _ in range(10):
         _, _, _, _, info = env.step(unwrapped.hold_action())
-    assert info["lifted"] and not info["grabbed"] and not info["success"]
+    assert info["lifted"] and not info["grabbed"] and not info["held"]
     assert info["object_table_contacts"] == 0
     assert info["reward_success"] == 0.0
 
@@ -261,7 +262,7 @@ def test_a_mujoco_fatal_error_ends_the_episode_as_unstable(block, monkeypatch):
     _, reward, terminated, truncated, info = env.step(unwrapped.hold_action())
     assert truncated and not terminated and info["unstable"] and reward <= 0.0
     assert unwrapped.unstable_count == 1
-    assert unwrapped.perturb("+x", force=1.0, steps=5) == {"held": False, "held_steps": 0}
+    assert perturb(unwrapped, "+x", force=1.0, steps=5) == {"held": False, "held_steps": 0}
 
 
 def test_image_channels(block):

@@ -48,7 +48,7 @@ def test_one_finger_touching_a_lifted_object_is_not_held(block):
     data.qpos[adr : adr + 3] = tip - np.array([0.0, 0.0, 0.125])
     data.qvel[:] = 0
     mujoco.mj_forward(unwrapped.model, data)
-    state = unwrapped._measure(track=False)
+    state = unwrapped.measure(track=False)
     assert state.finger_contacts > 0 and state.thumb_contacts == 0
     assert state.hand_object_contacts > 0 and state.lifted
     assert not state.grabbed and not state.held

@@ -16,7 +16,8 @@ File layout (format ``graff-demos``, version :data:`FORMAT_VERSION`)::
         actions            (T, 30) float32 actions in [-1, 1]: the expert's (the labels)
         executed_actions   (T, 30) float32, only in noisy recordings: what the env received
         rewards            (T,) float64
-        success            (T,) bool, the per-step info["success"]
+        held               (T,) bool, the per-step info["held"] (files written before
+                           this name: "success")
 
 ``env.reset(seed=seed, options={"yaw": yaw})`` on ``gym.make("graff/Grasp-v0",
 **env_options)`` followed by the executed actions (``executed_actions`` where present,
@@ -76,7 +77,7 @@ class DemoEpisode:
     actions: np.ndarray
     """(T, A) the expert's actions: the labels for behaviour cloning."""
     rewards: np.ndarray
-    success: np.ndarray
+    held: np.ndarray
     executed_actions: np.ndarray | None = None
     """(T, A) the actions the env executed, when they differ from ``actions`` (noisy
     recording); None otherwise."""
@@ -231,7 +232,7 @@ def _write_episode(group: h5py.Group, episode: DemoEpisode) -> None:
     )
     for key, value in episode.observations.items():
         group.create_dataset(f"obs/{key}", data=value, compression="gzip")
-    for name in ("actions", "rewards", "success", "executed_actions"):
+    for name in ("actions", "rewards", "held", "executed_actions"):
         if getattr(episode, name) is not None:
             group.create_dataset(name, data=getattr(episode, name), compression="gzip")
 
@@ -281,12 +282,12 @@ def load_demos(path: str | Path) -> Demos:
         if (
             lengths != {steps + 1}
             or len(episode.rewards) != steps
-            or len(episode.success) != steps
+            or len(episode.held) != steps
             or executed != episode.actions.shape
         ):
             raise ValueError(
                 f"{path}: episode {index} is corrupt: {steps} actions need {steps + 1} "
-                f"observations and {steps} rewards, success flags and executed actions"
+                f"observations and {steps} rewards, held flags and executed actions"
             )
     return demos
 
@@ -301,7 +302,7 @@ def _read_episode(group: h5py.Group) -> DemoEpisode:
         observations={key: value[()] for key, value in group["obs"].items()},
         actions=group["actions"][()],
         rewards=group["rewards"][()],
-        success=group["success"][()],
+        held=group["held" if "held" in group else "success"][()],
         executed_actions=group["executed_actions"][()] if "executed_actions" in group else None,
     )
 
@@ -360,7 +361,7 @@ def record_demos(
                 episode = _demonstrate(
                     environment, expert, episode_seed, yaw, options, action_noise
                 )
-                if episode_success(episode.success, HOLD_STEPS):
+                if episode_success(episode.held, HOLD_STEPS):
                     kept += 1
                     yield episode
             environment.close()
@@ -394,7 +395,7 @@ def _demonstrate(
     obs, info = env.reset(seed=seed, options={"yaw": yaw})
     expert.reset()
     noise = np.random.default_rng(seed)
-    observations, actions, executed, rewards, success = [obs], [], [], [], []
+    observations, actions, executed, rewards, held = [obs], [], [], [], []
     done = False
     while not done:
         action = executed_action = expert.act(obs)
@@ -406,7 +407,7 @@ def _demonstrate(
         observations.append(obs)
         actions.append(action)
         rewards.append(reward)
-        success.append(info["success"])
+        held.append(info["held"])
         done = terminated or truncated
     return DemoEpisode(
         object=str(info["object"]),
@@ -416,6 +417,6 @@ def _demonstrate(
         observations={key: np.stack([o[key] for o in observations]) for key in obs},
         actions=np.asarray(actions, dtype=np.float32),
         rewards=np.asarray(rewards, dtype=np.float64),
-        success=np.asarray(success, dtype=bool),
+        held=np.asarray(held, dtype=bool),
         executed_actions=np.asarray(executed, dtype=np.float32) if executed else None,
     )

@@ -15,25 +15,26 @@ import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from tqdm import tqdm
 
 import graff  # noqa: F401  (registers graff/Grasp-v0)
 from graff.evaluation import metrics
 from graff.evaluation.journal import EpisodeJournal
+from graff.evaluation.stability import stability_test, stability_test_with_policy
 from graff.io import atomic_write, command_line, write_json
 from graff.objects.asset import ObjectAsset
 from graff.objects.registry import resolve_object
 from graff.sim import task
 from graff.sim.config import reset_yaw_range
 from graff.sim.policy import Policy
+from graff.sim.rollout import rollout
 
 if TYPE_CHECKING:
-    from graff.sim.grasp_env import GraspEnv
+    pass
 
 logger = logging.getLogger(__name__)
 
@@ -120,25 +121,18 @@ def run_episode(
     env: gym.Env, policy: Policy, seed: int, yaw: float, config: EvalConfig
 ) -> metrics.EpisodeOutcome:
     """Run one episode, then the stability test on a successful grasp."""
-    obs, info = env.reset(seed=seed, options={"yaw": float(yaw)})
-    policy.reset()
-    held: list[bool] = []
-    total, done = 0.0, False
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
-        held.append(bool(info["held"]))
-        total += float(reward)
-        done = terminated or truncated
-    success = task.episode_success(held, config.hold_steps) and not info["unstable"]
+    episode = rollout(env, policy, seed=seed, yaw=yaw)
+    log, info = episode.log, episode.log.info
+    success = log.success(config.hold_steps)
     stable = False
     if success and config.stability:
         if config.stability_protocol == "policy":
+            assert episode.obs is not None  # the rollout reset the env
             stable = stability_test_with_policy(
-                env, policy, obs, config.force, config.perturb_steps
+                env, policy, episode.obs, config.force, config.perturb_steps
             )
         else:
             stable = stability_test(env, config.force, config.perturb_steps)
-    streak = task.held_streak(held)
     return metrics.EpisodeOutcome(
         object=info["object"],
         yaw=float(yaw),
@@ -148,50 +142,12 @@ def run_episode(
         functional=metrics.grasp_functional(
             success, info["affordance_distance"], config.functional_threshold
         ),
-        held_steps=streak,
-        total_held_steps=sum(held),
+        held_steps=task.held_streak(log.held),
+        total_held_steps=sum(log.held),
         affordance_distance=float(info["affordance_distance"]),
-        return_=total,
-        unstable=bool(info["unstable"]),
+        return_=log.return_,
+        unstable=log.unstable,
     )
-
-
-def stability_test_with_policy(
-    env: gym.Env, policy: Policy, obs: dict[str, np.ndarray], force: float, steps: int
-) -> bool:
-    """Push the held object along each of the six axes in turn while the policy keeps acting
-    (the authors' protocol); stable if it stays held through all six pushes."""
-    unwrapped = cast("GraspEnv", env.unwrapped)
-    try:
-        for direction in range(6):
-            unwrapped.apply_force(direction, force)
-            for _ in range(steps):
-                obs, _, _, _, info = unwrapped.step(policy.act(obs))
-                if info["unstable"] or not info["held"]:
-                    return False
-        return True
-    finally:
-        unwrapped.apply_force(0, 0.0)
-
-
-def stability_test(env: gym.Env, force: float, steps: int) -> bool:
-    """Push the held object along each of the six axes, each from the same state, controls
-    held (the paper's protocol)."""
-    unwrapped = cast("GraspEnv", env.unwrapped)
-    model, data = unwrapped.model, unwrapped.data
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state, spec)
-    try:
-        for direction in range(6):
-            mujoco.mj_setState(model, data, state, spec)
-            mujoco.mj_forward(model, data)
-            if not unwrapped.perturb(direction, force=force, steps=steps)["held"]:
-                return False
-        return True
-    finally:
-        mujoco.mj_setState(model, data, state, spec)
-        mujoco.mj_forward(model, data)
 
 
 # -------------------------------------------------------------------- objects

@@ -269,6 +269,27 @@ THIRD_PERSON_POSE = ((0.50, 0.30, 0.38), (-0.02, -0.10, 0.08))
 """Fixed camera position and the point it looks at (world, m)."""
 
 
+FOLLOW_DISTANCE_SCALE = 1.25
+"""The video camera's distance from its look-at point, relative to the fixed camera's: a
+wider frame that keeps the hand and the lifted object in view."""
+
+
+def follow_camera(data: mujoco.MjData, object_body: int) -> mujoco.MjvCamera:
+    """A free camera looking along the fixed third-person camera's direction at a point
+    that rises with the object (never below the fixed camera's look-at point), so a lifted
+    object stays in the frame of the videos."""
+    position, target = (np.asarray(p, dtype=float) for p in THIRD_PERSON_POSE)
+    forward = (target - position) / np.linalg.norm(target - position)
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.distance = FOLLOW_DISTANCE_SCALE * float(np.linalg.norm(target - position))
+    camera.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
+    camera.elevation = float(np.degrees(np.arcsin(forward[2])))
+    rise = max(0.0, float(data.xpos[object_body, 2]) - TABLE_TOP_Z)
+    camera.lookat[:] = target + np.array([0.0, 0.0, rise])
+    return camera
+
+
 def look_at_xyaxes(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     """MuJoCo ``xyaxes`` (camera x and y axes, world frame) looking from position to target."""
     forward = np.asarray(target, dtype=float) - np.asarray(position, dtype=float)

@@ -7,15 +7,21 @@ expert's rehearsal, videos) imports these instead of restating them.
   object, the object does not touch the table, and its centre of mass is lifted. Palm,
   wrist, forearm and back-of-hand contacts never count: touching or flicking the object is
   not holding it.
-- **Episode success**: held for the last :data:`HOLD_STEPS` steps of the episode.
+- **Episode success**: held for the last :data:`HOLD_STEPS` steps of the episode, with the
+  simulation stable throughout (an episode the physics broke never succeeds).
 - **Reward terms**: ``success`` (1 while held) and one prior term per prior
-  (:data:`PRIOR_TERM`); the reward is ``sum(scale[name] * term[name])``.
+  (:data:`PRIOR_TERM`), each a pure function of :mod:`graff.sim.rewards` of the step's
+  :class:`StepState`; the reward is ``sum(scale[name] * term[name])``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from typing import Any
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from graff.sim import rewards
 
 EPISODE_STEPS = 200
 """Steps of an episode (10 ms each: 2 s); ``gym.make(..., max_episode_steps=N)`` changes it
@@ -30,6 +36,77 @@ PRIOR_TERM: dict[str, str | None] = {"graff": "affordance", "com": "com", "none"
 """The reward term each prior adds to ``success``."""
 
 
+class StepState(NamedTuple):
+    """Quantities measured once per step (world frame, metres)."""
+
+    hand_points: np.ndarray
+    affordance_points: np.ndarray
+    """The source's affordance points where they truly are (untracked, noise-free)."""
+    tracked_points: np.ndarray
+    """The affordance points as tracked (what the observations show)."""
+    object_com: np.ndarray
+    hand_object_contacts: int
+    thumb_contacts: int
+    finger_contacts: int
+    object_table_contacts: int
+    grabbed: bool
+    """Thumb and another finger touch the object."""
+    lifted: bool
+    held: bool
+    """The held rule (:func:`is_held`)."""
+    prior_distance: float
+    """Chamfer distance hand points to the source's affordance points."""
+    affordance_distance: float
+    """Chamfer distance hand points to the ground-truth affordance points (NaN if unknown)."""
+
+
+TERM_FUNCTIONS: dict[str, Callable[[StepState, float], float]] = {
+    "success": lambda state, _: rewards.success_reward(state.held),
+    "affordance": lambda state, threshold: rewards.affordance_reward(
+        state.hand_points, state.affordance_points, threshold
+    ),
+    "com": lambda state, threshold: rewards.com_reward(
+        state.hand_points[-1], state.object_com, threshold
+    ),
+}
+"""Each reward term (:data:`REWARD_TERMS`) of a step's state and the distance threshold."""
+
+
+def reward_terms(prior: str, state: StepState, threshold: float) -> dict[str, float]:
+    """The active reward terms under ``prior``: ``success`` and the prior's own term."""
+    extra = PRIOR_TERM[prior]
+    names = ("success",) if extra is None else ("success", extra)
+    return {name: TERM_FUNCTIONS[name](state, threshold) for name in names}
+
+
+FALL_HEIGHT_M = -0.05
+"""``info["fell"]``: the object's centre is below this (knocked off the table). The episode
+goes on to its 200 steps: ending it early would let a policy escape the (negative)
+affordance reward by knocking the object off, which PPO learns within 40k steps."""
+
+
+def step_info(state: StepState, terms: Mapping[str, float]) -> dict[str, Any]:
+    """The task's part of a step's info: contacts, held, reward terms, distances."""
+    return {
+        "grabbed": state.grabbed,
+        "lifted": state.lifted,
+        "held": state.held,
+        "hand_object_contacts": state.hand_object_contacts,
+        "thumb_contacts": state.thumb_contacts,
+        "finger_contacts": state.finger_contacts,
+        "object_table_contacts": state.object_table_contacts,
+        **{f"reward_{name}": terms.get(name, 0.0) for name in REWARD_TERMS},
+        "affordance_distance": state.affordance_distance,
+        "palm_com_distance": float(np.linalg.norm(state.hand_points[-1] - state.object_com)),
+        "fell": bool(state.object_com[2] < FALL_HEIGHT_M),
+    }
+
+
+def total_reward(terms: Mapping[str, float], scales: Any) -> float:
+    """``sum(scale[name] * term[name])``, the scales being the fields of ``scales``."""
+    return float(sum(getattr(scales, name) * value for name, value in terms.items()))
+
+
 def is_held(
     thumb_contacts: int, finger_contacts: int, object_table_contacts: int, lifted: bool
 ) -> bool:
@@ -37,10 +114,13 @@ def is_held(
     return thumb_contacts > 0 and finger_contacts > 0 and object_table_contacts == 0 and lifted
 
 
-def episode_success(held: Iterable[bool], hold_steps: int = HOLD_STEPS) -> bool:
-    """True when the last ``hold_steps`` entries of the per-step ``held`` flags are all True."""
+def episode_success(
+    held: Iterable[bool], hold_steps: int = HOLD_STEPS, unstable: bool = False
+) -> bool:
+    """True when the last ``hold_steps`` entries of the per-step ``held`` flags are all True
+    and the simulation stayed stable (``unstable`` False)."""
     held = list(held)
-    return len(held) >= hold_steps and all(held[-hold_steps:])
+    return not unstable and len(held) >= hold_steps and all(held[-hold_steps:])
 
 
 def held_streak(held: Iterable[bool]) -> int:
@@ -54,9 +134,3 @@ def episode_steps(env: Any) -> int:
     spec = getattr(getattr(env, "unwrapped", env), "spec", None)
     steps = getattr(spec, "max_episode_steps", None)
     return int(steps) if steps else EPISODE_STEPS
-
-
-def terms_for_prior(prior: str) -> tuple[str, ...]:
-    """The reward terms active under ``prior``."""
-    extra = PRIOR_TERM[prior]
-    return ("success",) if extra is None else ("success", extra)

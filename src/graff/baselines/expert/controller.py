@@ -13,6 +13,7 @@ from graff.baselines.expert.config import ARM_JOINTS, ExpertConfig, Phase
 from graff.baselines.expert.ik import _ArmIK
 from graff.baselines.expert.planning import GraspPlan, HandGeometry, grasp_candidates
 from graff.sim import entities, task
+from graff.sim.rollout import rollout
 
 if TYPE_CHECKING:
     from graff.sim.grasp_env import GraspEnv
@@ -94,13 +95,17 @@ class ScriptedExpert:
         mujoco.mj_setState(scene.model, scene.data, state, kind)
         mujoco.mj_forward(scene.model, scene.data)
         actor.reset(plan)
-        # The evaluation's criterion: held for the last HOLD_STEPS steps.
+        # The evaluation's criterion: held for the last HOLD_STEPS steps; stop at the first
+        # step of those that is not held.
         steps = self._episode_steps
-        for t in range(steps):
-            _, _, terminated, truncated, info = scene.step(actor.act())
-            if terminated or truncated or (t >= steps - task.HOLD_STEPS and not info["held"]):
-                return False
-        return True
+        log = rollout(
+            scene,
+            actor,
+            reset=False,
+            max_steps=steps,
+            stop=lambda log: log.length > steps - task.HOLD_STEPS and not log.held[-1],
+        ).log
+        return log.length == steps and log.success()
 
     @staticmethod
     def _rehearsal_env(base: Any) -> Any:
