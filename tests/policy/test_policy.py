@@ -160,7 +160,7 @@ def test_episode_stats_record_the_start_yaw_and_the_held_streak():
     assert stats["held_steps"] == 0 and stats["success"] is False
     env.reset(seed=1)
     low, high = env.unwrapped.yaw_range
-    assert low <= env._yaw <= high and env._yaw != 200.0
+    assert low <= env._log.yaw <= high and env._log.yaw != 200.0
 
 
 def test_saved_policy_loads_and_acts_in_a_fresh_process(smoke_run):

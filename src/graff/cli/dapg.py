@@ -7,7 +7,7 @@ from pathlib import Path
 
 from graff.baselines.dapg_config import DEMO_OBS_NOISE, BCConfig, DAPGConfig
 from graff.cli.options import add_config_options, overrides
-from graff.policy.config import PRESETS, PPOConfig
+from graff.policy.config import DEFAULT_PRESET, PRESETS, PPOConfig
 from graff.sim.config import OBS_STREAMS, PRIORS
 
 BC_FIELDS = ("epochs", "batch_size", "learning_rate")
@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--demos", type=Path, required=True, metavar="FILE.h5")
     parser.add_argument("--object", required=True, help="the object to train on")
     parser.add_argument("--out", type=Path, required=True, metavar="RUN", help="new run folder")
-    parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--prior", choices=PRIORS, help="the env's prior (default: the demos')")
     parser.add_argument(

@@ -150,7 +150,7 @@ def run_name(method: str, seed: int) -> str:
 
 def train_cell(spec_dict: dict[str, Any], method: str, seed: int, out: str) -> str:
     """Train (or resume, or skip) one method x seed; returns the run directory."""
-    from graff.policy.config import TrainConfig
+    from graff.policy.config import DEFAULT_PRESET, TrainConfig
     from graff.policy.train import latest_checkpoint, resume, train
 
     spec = GridSpec(**spec_dict)
@@ -169,7 +169,7 @@ def train_cell(spec_dict: dict[str, Any], method: str, seed: int, out: str) -> s
     if "n_envs" in settings:
         overrides["ppo_n_envs"] = settings["n_envs"]
     config = TrainConfig.from_preset(
-        settings.get("preset", "cpu"),
+        settings.get("preset", DEFAULT_PRESET),
         **method_options,
         objects=spec.objects,
         obs=tuple(settings.get("obs", ("proprio", "distances"))),

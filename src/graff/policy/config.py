@@ -161,6 +161,9 @@ PRESET_OBS: dict[str, tuple[str, ...]] = {
     "cpu": ("proprio", "distances"),  # state only: images cost 10x per step on a CPU
 }
 """Observation streams a preset trains on unless told otherwise."""
+DEFAULT_PRESET = "cpu"
+"""The preset every command and :class:`TrainConfig` start from unless told otherwise:
+sized for a CPU (the ``paper`` preset's image network is meant for a GPU)."""
 
 
 @dataclass(frozen=True)
@@ -189,10 +192,10 @@ class TrainConfig:
     prior: str = "graff"
     variant: str = "full"
     objects: tuple[str, ...] = ("mug",)
-    obs: tuple[str, ...] = ("image", "proprio", "distances")
-    preset: str = "paper"
+    obs: tuple[str, ...] = PRESET_OBS[DEFAULT_PRESET]
+    preset: str = DEFAULT_PRESET
     seed: int = 0
-    ppo: PPOConfig = field(default_factory=PPOConfig)
+    ppo: PPOConfig = field(default_factory=lambda: PRESETS[DEFAULT_PRESET])
     env: dict[str, Any] = field(default_factory=dict)
     mass_curriculum: tuple[float, int] | None = None
     yaw_curriculum: tuple[float, float, int] | None = None
