@@ -5,7 +5,7 @@ import json
 import pytest
 
 from graff.cli import main
-from graff.policy.curve import checkpoint_within, episode_rows, training_curve
+from graff.policy.curve import episode_rows, training_curve
 
 HEADER = "timesteps,env,object,success,held_steps,return,reward_success,final_affordance_distance"
 
@@ -33,7 +33,6 @@ def test_curve_bins_episodes_by_env_steps(tmp_path):
     assert first["mean_held_steps"] == 3.0 and first["episodes_holding_at_all"] == 0.5
     assert first["mean_final_affordance_distance_m"] == pytest.approx(0.2)
     assert second["success"] == 0.5 and second["mean_final_affordance_distance_m"] == 0.02
-    assert checkpoint_within(curve, 24.0) == 128 and checkpoint_within(curve, 5.0) is None
     assert curve["seed"] == 3 and curve["training_sessions"][0]["command"] == "graff train --seed 3"
 
 

@@ -10,6 +10,7 @@ import pytest
 
 import graff  # noqa: F401
 from graff.policy.agent import TrainedPolicy
+from graff.policy.folder import LEGACY_FILES, NETWORK_JSON
 
 POLICIES = Path(__file__).resolve().parents[2] / "policies"
 SHIPPED = sorted(p.parent for p in POLICIES.glob("*/policy.json"))
@@ -25,6 +26,15 @@ def test_shipped_policy_loads_and_acts(folder: Path):
     shipped = json.loads((folder / "policy.json").read_text())
     assert shipped["steps"] > 0 and shipped["seed"] is not None
     env.close()
+
+
+@pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_shipped_policy_holds_no_pickle_and_loads_without_unpickling(folder: Path, no_unpickling):
+    assert (folder / NETWORK_JSON).is_file()
+    assert not [name for name in LEGACY_FILES if (folder / name).exists()]
+    with no_unpickling():
+        policy = TrainedPolicy(folder)
+    assert policy.steps == json.loads((folder / "policy.json").read_text())["steps"]
 
 
 @pytest.mark.slow

@@ -82,12 +82,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "export",
         help="copy a trained policy into a small self-contained folder (e.g. policies/NAME)",
         description=(
-            "Write model.zip (policy only), normalizer.pkl, config.json, training.json and "
-            "policy.json to OUT; graff evaluate OUT then evaluates it as it would the run."
+            "Write the policy as tensors and arrays (network.json, weights.pt, "
+            "normalizer.npz: no pickle, safe to load from anyone) with config.json, "
+            "training.json and policy.json to OUT; graff evaluate OUT then evaluates it as "
+            "it would the run. --convert-legacy FOLDER rewrites a policy folder of the old "
+            "pickled format (model.zip, normalizer.pkl) in place."
         ),
     )
-    export.add_argument("run", type=Path, metavar="RUN")
-    export.add_argument("--out", type=Path, required=True, help="folder to write")
+    export.add_argument("run", type=Path, nargs="?", metavar="RUN")
+    export.add_argument("--out", type=Path, help="folder to write")
+    export.add_argument(
+        "--convert-legacy", type=Path, metavar="FOLDER",
+        help="convert FOLDER from model.zip/normalizer.pkl to the safe format, in place; "
+        "this UNPICKLES them, which runs any code they carry: only for folders you trust",
+    )  # fmt: skip
     export.add_argument(
         "--checkpoint", type=Path, default=None, help="a checkpoints/step_N.zip of RUN"
     )
@@ -193,8 +201,17 @@ def _print_curve(result: dict) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from graff.policy.export import export_policy
+    from graff.policy.export import convert_legacy_policy, export_policy
 
+    if args.convert_legacy is not None:
+        if any(v is not None for v in (args.run, args.out, args.checkpoint, args.evaluation)):
+            raise ValueError(
+                "--convert-legacy FOLDER takes no RUN, --out, --checkpoint or --evaluation"
+            )
+        print(f"converted {convert_legacy_policy(args.convert_legacy)} (pickles removed)")
+        return 0
+    if args.run is None or args.out is None:
+        raise ValueError("give RUN --out FOLDER, or --convert-legacy FOLDER")
     print(f"exported to {export_policy(args.run, args.out, args.checkpoint, args.evaluation)}")
     return 0
 

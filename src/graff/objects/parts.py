@@ -64,51 +64,9 @@ def capsule(radius: float, length: float) -> trimesh.Trimesh:
     return trimesh.creation.capsule(height=length, radius=radius, count=[16, 16])
 
 
-def ellipsoid(radii: Sequence[float], subdivisions: int = 3) -> trimesh.Trimesh:
-    """Ellipsoid centred at the origin with semi-axes ``radii``."""
-    mesh = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
-    mesh.apply_scale(np.asarray(radii, dtype=float))
-    return mesh
-
-
 def hull(points: np.ndarray) -> trimesh.Trimesh:
     """Convex hull of a point set."""
     return trimesh.convex.convex_hull(np.asarray(points, dtype=float))
-
-
-def frustum(r_bottom: float, r_top: float, height: float, sections: int = 24) -> trimesh.Trimesh:
-    """Truncated cone along z, base at z = -height/2."""
-    angles = np.linspace(0.0, 2 * np.pi, sections, endpoint=False)
-    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    bottom = np.column_stack([ring * r_bottom, np.full(sections, -height / 2)])
-    top = np.column_stack([ring * r_top, np.full(sections, height / 2)])
-    return hull(np.vstack([bottom, top]))
-
-
-def ring_segments(
-    r_inner: float,
-    r_outer: float,
-    height: float,
-    count: int = 12,
-    arc: float = 2 * np.pi,
-    start: float = 0.0,
-) -> list[trimesh.Trimesh]:
-    """A hollow ring (tube wall, torus-like handle) as ``count`` convex wedge segments.
-
-    The ring lies in the xy plane around the z axis, ``height`` thick along z; ``arc`` and
-    ``start`` (radians) select a partial ring, e.g. a C-shaped mug handle.
-    """
-    pieces = []
-    for k in range(count):
-        a0 = start + arc * k / count
-        a1 = start + arc * (k + 1) / count
-        corners = []
-        for a in (a0, a1):
-            for r in (r_inner, r_outer):
-                for z in (-height / 2, height / 2):
-                    corners.append([r * np.cos(a), r * np.sin(a), z])
-        pieces.append(hull(np.asarray(corners)))
-    return pieces
 
 
 def place(

@@ -154,9 +154,3 @@ def plot_training_curves(curves: dict[str, dict[str, Any]], path: str | Path) ->
             break
     fig.tight_layout()
     return save_png(fig, path)
-
-
-def checkpoint_within(curve: dict[str, Any], seconds: float) -> int | None:
-    """The step of the last checkpoint saved within ``seconds`` of training (None: none)."""
-    steps = [int(s) for s, t in curve["checkpoint_seconds"].items() if t <= seconds]
-    return max(steps) if steps else None

@@ -1,27 +1,60 @@
 """Export a trained policy as a small self-contained folder (for ``policies/`` in the repo).
 
-The folder is a run directory that :class:`graff.policy.agent.TrainedPolicy` (and so
-``graff evaluate``) loads as it is::
+The folder holds no pickle: :class:`graff.policy.agent.TrainedPolicy` (and so ``graff
+evaluate``) rebuilds the network from JSON and loads tensors and arrays only, so a folder
+from anyone is safe to load (format: :mod:`graff.policy.folder`)::
 
-    model.zip         the SB3 policy (with an empty optimiser: the policy alone)
-    normalizer.pkl    observation-normaliser statistics
+    network.json      how to rebuild the network: format version, observation and action
+                      spaces, network (graff or mlp), width, initial log std, and the
+                      normaliser's streams, clip and epsilon
+    weights.pt        the policy network's state_dict (torch.save of tensors; read with
+                      torch.load(weights_only=True))
+    normalizer.npz    observation-normaliser statistics: KEY.mean, KEY.var, KEY.count per
+                      normalised stream (read with np.load(allow_pickle=False))
     config.json       the training config, env options, seed and command
     training.json     env steps and wall-clock seconds of training (when the run has it)
     policy.json       where it came from: run, checkpoint, steps, seconds, seed, command
     evaluation.json   the evaluation it was shipped with (``--evaluation``), if given
+    objects/NAME      the built-in objects it was trained on
+
+Folders of the old format (``model.zip`` and ``normalizer.pkl``, both pickles) are refused
+by the loader; :func:`convert_legacy_policy` (``graff export --convert-legacy FOLDER``)
+rewrites a trusted one in place.
 """
 
 from __future__ import annotations
 
-import pickle
+import copy
 import shutil
 from pathlib import Path
 from typing import Any
 
-from graff.io import atomic_write, read_json, write_json
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 
-SHIPPED_OBJECTS = "objects"
-"""Folder of an exported policy that holds the objects it was trained on."""
+from graff.io import read_json, write_json
+from graff.policy.agent import (
+    TrainedPolicy,
+    is_training_run,
+    load_pickled_policy,
+    normalize_observation,
+)
+from graff.policy.folder import (
+    LEGACY_FILES,
+    NETWORK_JSON,
+    NORMALIZER,
+    POLICY_JSON,
+    SHIPPED_OBJECTS,
+    WEIGHTS,
+    describe_network,
+    is_policy_folder,
+    write_policy_files,
+)
+
+CHECK_OBSERVATIONS = 16
+"""Sampled observations on which a written folder must act exactly as its source."""
 
 
 def export_policy(
@@ -30,26 +63,22 @@ def export_policy(
     checkpoint: str | Path | None = None,
     evaluation: str | Path | None = None,
 ) -> Path:
-    """Copy a run's final policy (or ``checkpoint``, a ``checkpoints/step_N.zip``) to ``out``."""
-    from graff.policy.agent import TrainedPolicy
-
+    """Write a run's final policy (or ``checkpoint``, a ``checkpoints/step_N.zip``) to the
+    policy folder ``out``, checked to act exactly as the run's. Any ``model.zip`` or
+    ``normalizer.pkl`` of an older export in ``out`` is removed."""
     run, out = Path(run), Path(out)
+    if out.resolve() == run.resolve():
+        raise ValueError(f"{out}: export to a folder other than the run's")
     config = read_json(run / "config.json", "run config (is this a graff run directory?)")
     source = run if checkpoint is None else Path(checkpoint)
-    policy = TrainedPolicy(source)  # resolves the model and normaliser files, as evaluation does
-    model, obs_rms = policy.model, policy.obs_rms
-    model_path = source / "model.zip" if checkpoint is None else source
-    optimizer = model.policy.optimizer  # shipped without its state: a policy, not a run
-    model.policy.optimizer = type(optimizer)(model.policy.parameters(), **optimizer.defaults)
-    out.mkdir(parents=True, exist_ok=True)
-
-    def save(tmp: Path) -> None:
-        with tmp.open("wb") as f:
-            model.save(f)
-
-    atomic_write(out / "model.zip", save)
-    payload = pickle.dumps({"obs_rms": obs_rms})
-    atomic_write(out / "normalizer.pkl", lambda tmp: tmp.write_bytes(payload))
+    policy = TrainedPolicy(source)  # a run's files, as evaluation resolves them
+    if is_policy_folder(source):
+        model_path = read_json(source / POLICY_JSON, "policy record").get("checkpoint")
+    else:
+        model_path = str(source / "model.zip" if checkpoint is None else source)
+    _write_checked(out, policy.network_description(), policy.policy, policy.obs_rms)
+    for name in LEGACY_FILES:
+        (out / name).unlink(missing_ok=True)
     write_json(out / "config.json", config)
     training: dict[str, Any] = {}
     if (run / "training.json").is_file():
@@ -59,11 +88,11 @@ def export_policy(
         write_json(out / "evaluation.json", read_json(evaluation, "evaluation results"))
     _ship_objects(config.get("env_options", {}), out / SHIPPED_OBJECTS)
     write_json(
-        out / "policy.json",
+        out / POLICY_JSON,
         {
             "run": str(run),
-            "checkpoint": str(model_path),
-            "steps": int(model.num_timesteps),
+            "checkpoint": model_path,
+            "steps": policy.steps,
             "training_seconds": training.get("seconds"),
             "seed": config.get("seed"),
             "command": config.get("command"),
@@ -71,6 +100,67 @@ def export_policy(
         },
     )
     return out
+
+
+def convert_legacy_policy(folder: str | Path) -> Path:
+    """Rewrite a policy folder of the old format (``model.zip``, ``normalizer.pkl``) in the
+    safe format, in place, and remove the two pickled files.
+
+    This UNPICKLES the folder's ``model.zip`` and ``normalizer.pkl``, which runs any code
+    they carry: use it only on folders whose source you trust. The written files are
+    checked to give exactly the old policy's deterministic actions before the old ones are
+    removed; everything else in the folder (``policy.json``'s notes, ``objects/``, a
+    ``resume/`` checkpoint) stays as it is."""
+    folder = Path(folder)
+    model_path, stats_path = (folder / name for name in LEGACY_FILES)
+    if is_training_run(folder):
+        raise ValueError(f"{folder}: a training run; export it with graff export RUN --out DIR")
+    if not model_path.is_file():
+        done = " (already converted)" if is_policy_folder(folder) else ""
+        raise FileNotFoundError(f"{model_path}: no legacy policy to convert{done}")
+    policy, obs_rms, kwargs, steps = load_pickled_policy(model_path, stats_path)
+    try:
+        _write_checked(folder, describe_network(policy, kwargs), policy, obs_rms)
+    except ValueError:
+        for name in (NETWORK_JSON, WEIGHTS, NORMALIZER):
+            (folder / name).unlink(missing_ok=True)
+        raise
+    record = read_json(folder / POLICY_JSON) if (folder / POLICY_JSON).is_file() else {}
+    if "steps" not in record:
+        write_json(folder / POLICY_JSON, {**record, "steps": steps})
+    for path in (model_path, stats_path):
+        path.unlink(missing_ok=True)
+    return folder
+
+
+def _write_checked(
+    out: Path,
+    description: dict[str, Any],
+    policy: ActorCriticPolicy,
+    obs_rms: dict[str, RunningMeanStd] | None,
+) -> None:
+    """Write the policy files to ``out`` and check that the folder loads to the same
+    weights and statistics and acts exactly as ``policy`` on sampled observations."""
+    write_policy_files(out, description, policy, obs_rms)
+    loaded = TrainedPolicy(out)
+    mine, theirs = policy.state_dict(), loaded.policy.state_dict()
+    same = mine.keys() == theirs.keys() and all(torch.equal(mine[k].cpu(), theirs[k]) for k in mine)
+    if obs_rms is not None:
+        assert loaded.obs_rms is not None
+        same = same and all(
+            np.array_equal(rms.mean, loaded.obs_rms[k].mean)
+            and np.array_equal(rms.var, loaded.obs_rms[k].var)
+            and rms.count == loaded.obs_rms[k].count
+            for k, rms in obs_rms.items()
+        )
+    space = copy.deepcopy(loaded.observation_space)
+    space.seed(0)
+    for _ in range(CHECK_OBSERVATIONS):
+        obs = {k: np.asarray(v) for k, v in space.sample().items()}
+        expected, _ = policy.predict(normalize_observation(obs, obs_rms), deterministic=True)
+        same = same and np.array_equal(expected, loaded.act(obs))
+    if not same:
+        raise ValueError(f"{out}: the written policy does not act as its source; not exported")
 
 
 def _ship_objects(env_options: dict[str, Any], folder: Path) -> None:

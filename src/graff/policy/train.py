@@ -453,7 +453,7 @@ def _check_init(start: TrainedPolicy, venv: VecNormalize, config: TrainConfig) -
 
 def _start_from(model: PPO, venv: VecNormalize, start: TrainedPolicy) -> None:
     """Copy ``start``'s weights into ``model`` and its observation statistics into ``venv``."""
-    model.policy.load_state_dict(start.model.policy.state_dict())
+    model.policy.load_state_dict(start.policy.state_dict())
     if start.obs_rms is not None and venv.norm_obs:
         venv.obs_rms = copy.deepcopy(start.obs_rms)
 

@@ -7,7 +7,7 @@ allowed.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 
 from graff.objects.asset import AssetError, ObjectAsset, check_yaw_range
 
@@ -63,19 +63,6 @@ class NoiseConfig:
             pixel_amplitude=5.0,
             tracking_failure_rate=0.02,
             tracking_failure_steps=20,
-        )
-
-    @property
-    def enabled(self) -> bool:
-        return any(
-            v > 0
-            for v in (
-                self.proprio_std,
-                self.points_std,
-                self.action_std,
-                self.pixel_amplitude,
-                self.tracking_failure_rate,
-            )
         )
 
 
@@ -201,10 +188,6 @@ class EnvConfig:
     @property
     def uses_affordances(self) -> bool:
         return self.prior == "graff"
-
-    def with_options(self, **changes) -> EnvConfig:
-        """A copy with some fields changed (validated)."""
-        return replace(self, **changes)
 
     def to_dict(self) -> dict:
         """JSON-friendly dict (objects given as assets are recorded by name)."""

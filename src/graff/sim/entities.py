@@ -44,20 +44,6 @@ ARM_DAMPING_RATIO = 1.0
 ARM_NOMINAL_INERTIA = {"ART": 5.0, "ARR": 0.05}
 """Nominal arm mass (kg) and rotational inertia (kg·m²) for critically damped servos."""
 
-HAND_POINT_BODIES = (
-    "ffdistal",
-    "mfdistal",
-    "rfdistal",
-    "lfdistal",
-    "thdistal",
-    "ffproximal",
-    "mfproximal",
-    "rfproximal",
-    "lfproximal",
-    "palm",
-)
-"""The M = 10 hand points: 5 fingertips, 4 proximal phalanges, palm (GRAFF, Sec. III-B)."""
-
 HAND_POINT_SITES = (
     "S_fftip",
     "S_mftip",
@@ -70,6 +56,8 @@ HAND_POINT_SITES = (
     "graff_lfproximal",
     "graff_palm",
 )
+"""Sites of the M = 10 hand points: 5 fingertips, 4 proximal phalanges, palm (GRAFF,
+Sec. III-B)."""
 
 HAND_ROOT_BODY = "forearm"
 OBJECT_BODY = "object"
