@@ -29,11 +29,12 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from graff.sim.config import STATE_OBS
+
 if TYPE_CHECKING:
     from graff.sim.grasp_env import GraspEnv
 
 BENCHMARKS = ("env", "training")
-STATE_OBS = ("proprio", "distances")
 
 
 # ---------------------------------------------------------------------- env

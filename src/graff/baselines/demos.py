@@ -49,6 +49,7 @@ from gymnasium import spaces
 import graff
 from graff.baselines.expert import ScriptedExpert
 from graff.io import atomic_write
+from graff.sim.config import STATE_OBS
 from graff.sim.task import HOLD_STEPS, episode_success
 
 logger = logging.getLogger(__name__)
@@ -313,7 +314,7 @@ def record_demos(
     out: str | Path,
     per_object: int = 25,
     seed: int = 0,
-    obs: Sequence[str] = ("proprio", "distances"),
+    obs: Sequence[str] = STATE_OBS,
     prior: str = "graff",
     env: Mapping[str, Any] | None = None,
     max_attempts: int | None = None,

@@ -172,7 +172,7 @@ def train_cell(spec_dict: dict[str, Any], method: str, seed: int, out: str) -> s
         settings.get("preset", DEFAULT_PRESET),
         **method_options,
         objects=spec.objects,
-        obs=tuple(settings.get("obs", ("proprio", "distances"))),
+        obs=settings.get("obs"),  # None: the preset's
         seed=seed,
         **overrides,
     )

@@ -12,7 +12,7 @@ import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from graff.sim.config import PRIORS, EnvConfig
+from graff.sim.config import PRIORS, STATE_OBS, EnvConfig
 
 VARIANTS: dict[str, dict[str, Any]] = {
     # The paper's ablations of GRAFF (Sec. IV-C), from the simplest up to the full model.
@@ -157,8 +157,8 @@ PRESETS: dict[str, PPOConfig] = {
 
 PRESET_OBS: dict[str, tuple[str, ...]] = {
     "paper": ("image", "proprio", "distances"),  # the paper's observations
-    "smoke": ("proprio", "distances"),
-    "cpu": ("proprio", "distances"),  # state only: images cost 10x per step on a CPU
+    "smoke": STATE_OBS,
+    "cpu": STATE_OBS,  # state only: images cost 10x per step on a CPU
 }
 """Observation streams a preset trains on unless told otherwise."""
 DEFAULT_PRESET = "cpu"

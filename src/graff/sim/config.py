@@ -18,6 +18,8 @@ OBS_STREAMS = ("image", "proprio", "distances", "targets")
 """Observation streams; the paper's are ``image``, ``proprio`` and ``distances``. ``targets``
 (the actuators' position targets) is an addition, off unless named: in ``delta`` mode the
 targets are state the other streams do not show (how hard the fingers squeeze)."""
+STATE_OBS = ("proprio", "distances")
+"""The state-only streams: the env's default, and what the CPU presets train on."""
 AFFORDANCE_SOURCES = ("ground_truth", "predicted")
 ACTION_MODES = ("delta", "absolute")
 """``delta``: each action moves the actuators' position targets by up to ``action_delta`` of
@@ -90,7 +92,7 @@ class EnvConfig:
     """
 
     object: str | ObjectAsset | tuple[str | ObjectAsset, ...] = "mug"
-    obs: tuple[str, ...] = ("proprio", "distances")
+    obs: tuple[str, ...] = STATE_OBS
     prior: str = "graff"
     affordance_source: str = "ground_truth"
     affordance_checkpoint: str | None = None
