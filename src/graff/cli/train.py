@@ -8,7 +8,14 @@ from pathlib import Path
 from graff.cli.evaluate import add_workers_option
 from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
-from graff.policy.config import NETWORKS, PRESETS, VARIANTS, PPOConfig, TrainConfig
+from graff.policy.config import (
+    DEFAULT_PRESET,
+    NETWORKS,
+    PRESETS,
+    VARIANTS,
+    PPOConfig,
+    TrainConfig,
+)
 from graff.sim.config import OBS_STREAMS, PRIORS
 
 PPO_FIELDS = (
@@ -52,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="streams (default: the preset's; proprio distances = fast state-only)",
     )
-    parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
     add_config_options(

@@ -46,11 +46,10 @@ from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import WorkerPoolVecEnv
-from graff.sim import task
+from graff.sim.rollout import REWARD_FIELDS, EpisodeLog
 
 logger = logging.getLogger(__name__)
 
-REWARD_FIELDS = tuple(f"reward_{name}" for name in task.REWARD_TERMS)
 EPISODE_FIELDS = (
     "timesteps",
     "env",
@@ -67,37 +66,19 @@ EPISODE_FIELDS = (
 
 
 class EpisodeStats(gym.Wrapper):
-    """Adds ``info["episode_stats"]`` at the end of each episode: its start yaw, success and
-    term sums."""
+    """Adds ``info["episode_stats"]`` (:meth:`graff.sim.rollout.EpisodeLog.stats`: start yaw,
+    success, held streak, return, reward-term sums) at the end of each episode."""
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        self._held: list[bool] = []
-        self._terms = dict.fromkeys(REWARD_FIELDS, 0.0)
-        self._return = 0.0
-        self._length = 0
         obs, info = self.env.reset(**kwargs)
-        self._yaw = float(info["yaw"])
+        self._log = EpisodeLog(yaw=float(info["yaw"]))
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._held.append(bool(info["held"]))
-        for key in self._terms:
-            self._terms[key] += info[key]
-        self._return += float(reward)
-        self._length += 1
+        self._log.add(reward, info)
         if terminated or truncated:
-            info["episode_stats"] = {
-                "object": info["object"],
-                "yaw": self._yaw,
-                "success": task.episode_success(self._held) and not info["unstable"],
-                "held_steps": task.held_streak(self._held),
-                "return": self._return,
-                **self._terms,
-                "final_affordance_distance": info.get("affordance_distance", float("nan")),
-                "length": self._length,
-                "unstable": bool(info["unstable"]),
-            }
+            info["episode_stats"] = self._log.stats()
         return obs, reward, terminated, truncated, info
 
 
