@@ -337,22 +337,29 @@ def _parameters(model_path: Path) -> dict[str, torch.Tensor]:
     return PPO.load(model_path, device="cpu").policy.state_dict()
 
 
-def test_interrupted_and_resumed_run_continues_identically(tmp_path):
+def test_interrupted_and_resumed_run_continues_identically(tmp_path, make_start_bank):
     # Rollouts of 50 steps per env end where the (shortened) 50-step episodes do, so the
     # checkpoint after the first update holds every env at an episode start: resuming
-    # replays those resets instead of re-seeding the envs. The mass and yaw curricula change the
-    # object's mass and start yaws at every update, so the resumed run must pick up both.
+    # replays those resets instead of re-seeding the envs. The mass, yaw and start-state
+    # curricula change the object's mass, start yaws and share of banked starts at every
+    # update, so the resumed run must pick up all three (the bank from the run's own copy).
+    bank = make_start_bank(tmp_path / "bank.npz", object="mug", obs=STATE)
     config = TrainConfig.from_preset(
         "smoke", objects=("mug",), env={"max_episode_steps": 50}, ppo_n_envs=2,
         ppo_n_workers=1, ppo_n_steps=50, ppo_total_steps=200, ppo_checkpoint_every=100,
         mass_curriculum=(0.4, 200), yaw_curriculum=(0.3, 0.5, 200),
+        start_states=str(bank), start_share=0.8, start_share_until=300,
     )  # fmt: skip
     whole = train(config, tmp_path / "whole", progress=False)
+    saved = json.loads((tmp_path / "whole" / "config.json").read_text())["train"]
+    assert saved["start_states"] == "start_states.npz"
+    assert (tmp_path / "whole" / "start_states.npz").is_file()
     part = train(config.with_ppo(total_steps=100), tmp_path / "part", progress=False)
     assert PPO.load(part, device="cpu").num_timesteps == 100
     episodes = tmp_path / "part" / "episodes.csv"
     with episodes.open("a") as f:  # as if killed after logging an episode past the checkpoint
         f.write(episodes.read_text().splitlines()[-1].replace("100,", "150,", 1) + "\n")
+    bank.unlink()  # the resume reads the run's copy
     resumed = resume(tmp_path / "part", progress=False, total_steps=200)
     steps = [line.split(",")[0] for line in episodes.read_text().splitlines()[1:]]
     assert steps == [
@@ -370,3 +377,18 @@ def test_init_and_resume_together_is_a_one_line_error(smoke_run, capsys):
 
     assert main(["train", "--resume", str(smoke_run), "--init", str(smoke_run)]) == 2
     assert "--init starts a new run; --resume continues one" in capsys.readouterr().err
+
+
+def test_start_state_options_fail_with_one_line(tmp_path, make_start_bank):
+    with pytest.raises(TrainConfigError, match=r"start_share must be in \[0, 1\]"):
+        _smoke(start_states="bank.npz", start_share=1.2)
+    with pytest.raises(TrainConfigError, match="start_share needs start_states"):
+        _smoke(start_share=0.3)
+    bank = make_start_bank(tmp_path / "bank.npz", object="mug", obs=STATE)
+    with pytest.raises(ValueError, match="has no states of hammer"):
+        train(_smoke(objects=("hammer",), start_states=str(bank), start_share=0.3),
+              tmp_path / "run", progress=False)  # fmt: skip
+    assert not (tmp_path / "run").exists()
+    assert _smoke(start_states="b", start_share=0.4, start_share_until=100).start_share_at(50) == (
+        pytest.approx(0.2)
+    )

@@ -258,7 +258,7 @@ def test_distances_are_hand_point_major_and_proprio_is_qpos_then_qvel(block):
 def test_mass_scale_applies_at_reset_like_an_object_built_at_that_mass(block):
     scaled = gym.make("graff/Grasp-v0", object=block, mass=1.0)
     direct = gym.make("graff/Grasp-v0", object=block, mass=0.3)
-    scaled.unwrapped.set_mass_scale(0.3)
+    scaled.unwrapped.set_curriculum(mass_scale=0.3)
     for env in (scaled, direct):
         env.reset(seed=0, options={"yaw": 0.0})
     a, b = scaled.unwrapped, direct.unwrapped
@@ -271,8 +271,8 @@ def test_mass_scale_applies_at_reset_like_an_object_built_at_that_mass(block):
         b_obs = direct.step(action)[0]
     np.testing.assert_allclose(a_obs["proprio"], b_obs["proprio"], atol=1e-6)
     with pytest.raises(ConfigError, match="mass scale must be > 0"):
-        a.set_mass_scale(0.0)
-    a.set_mass_scale(1.0)
+        a.set_curriculum(mass_scale=0.0)
+    a.set_curriculum(mass_scale=1.0)
     scaled.reset(seed=0)
     assert a.object_mass == pytest.approx(1.0)
 
@@ -280,11 +280,11 @@ def test_mass_scale_applies_at_reset_like_an_object_built_at_that_mass(block):
 def test_yaw_band_draws_start_yaws_from_its_share_of_the_range(block):
     env = gym.make("graff/Grasp-v0", object=block, yaw_range_deg=(180.0, 360.0))
     whole = [env.reset(seed=s)[1]["yaw"] for s in range(20)]
-    env.unwrapped.set_yaw_band(0.25, 0.5)
+    env.unwrapped.set_curriculum(yaw_band=(0.25, 0.5))
     banded = [env.reset(seed=s)[1]["yaw"] for s in range(20)]
     assert all(225.0 <= yaw <= 270.0 for yaw in banded)
     # the same draws, mapped onto the band: the whole range is the band (0, 1)
     np.testing.assert_allclose(banded, 225.0 + (np.array(whole) - 180.0) / 4, atol=1e-9)
     assert env.reset(seed=0, options={"yaw": 10.0})[1]["yaw"] == 10.0
     with pytest.raises(ConfigError, match="0 <= low <= high <= 1"):
-        env.unwrapped.set_yaw_band(0.6, 0.2)
+        env.unwrapped.set_curriculum(yaw_band=(0.6, 0.2))

@@ -89,6 +89,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
 
+    bank = actions.add_parser(
+        "bank",
+        help="record a start-state bank from the expert's successful episodes",
+        description=(
+            "Run the expert at yaws spread over each object's range and bank, from each "
+            "episode that succeeds, the full physics state at every second step from the "
+            "approach to 30 steps after the first hold: start states for "
+            "graff train --start-states BANK."
+        ),
+    )
+    bank.add_argument("--objects", nargs="+", required=True, metavar="OBJECT")
+    bank.add_argument(
+        "--episodes", type=int, default=None, help="expert episodes per object (default: 40)"
+    )
+    bank.add_argument("--seed", type=int, default=0)
+    bank.add_argument("--out", type=Path, required=True, help="the bank to write (.npz)")
+    bank.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_task_options(bank)
+    bank.set_defaults(func=_bank)
+
+
+def _bank(args: argparse.Namespace) -> int:
+    from graff.baselines.start_states import BANK_EPISODES, record_start_states
+
+    episodes = BANK_EPISODES if args.episodes is None else args.episodes
+    bank, counts = record_start_states(
+        args.objects, task_options(args), episodes=episodes, seed=args.seed,
+        progress=not args.no_progress,
+    )  # fmt: skip
+    path = bank.save(args.out)
+    for name, row in counts.items():
+        print(f"{name}: {row['states']} states from {row['kept']}/{row['episodes']} episodes")
+    print(f"bank {bank.digest} written to {path}")
+    return 0
+
 
 def _run(args: argparse.Namespace) -> int:
     from graff.cli.evaluate import eval_config, open_journal, print_table

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 from graff.cli.evaluate import add_workers_option
@@ -18,6 +20,11 @@ from graff.policy.config import (
 )
 from graff.sim.config import OBS_STREAMS, PRIORS
 
+CURRICULUM_FIELDS = (
+    "mass_curriculum", "yaw_curriculum", "start_states", "start_share", "start_share_until",
+)  # fmt: skip
+"""``TrainConfig`` fields ``graff train`` offers as options (training-only departures from
+the standard start)."""
 PPO_FIELDS = (
     "total_steps", "n_envs", "n_workers", "learning_rate", "ent_coef", "gamma", "gae_lambda",
     "n_epochs", "vf_coef", "clip_range", "n_steps", "n_minibatches", "max_grad_norm",
@@ -63,10 +70,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
     add_config_options(
-        parser, TrainConfig, ("mass_curriculum", "yaw_curriculum"),
+        parser, TrainConfig, CURRICULUM_FIELDS,
         metavars={
             "mass_curriculum": ("START", "STEPS"),
             "yaw_curriculum": ("LOW", "HIGH", "STEPS"),
+            "start_states": "BANK|expert",
+            "start_share_until": "STEPS",
         },
     )  # fmt: skip
     add_task_options(parser)
@@ -223,6 +232,18 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _expert_bank(config: TrainConfig, folder: Path) -> str:
+    """Record a start-state bank of the scripted expert on the config's objects."""
+    from graff.baselines.start_states import record_start_states
+    from graff.policy.config import env_options
+
+    bank, counts = record_start_states(config.objects, env_options(config), seed=config.seed)
+    for name, row in counts.items():
+        print(f"start states of {name}: {row['states']} from {row['kept']}/{row['episodes']} "
+              "expert episodes")  # fmt: skip
+    return str(bank.save(folder / "start_states.npz"))
+
+
 def _train(args: argparse.Namespace) -> int:
     from graff.policy.train import resume, train
 
@@ -243,9 +264,12 @@ def _train(args: argparse.Namespace) -> int:
             obs=None if args.obs is None else tuple(args.obs),
             seed=args.seed,
             env={**({"noise": "paper"} if args.noise else {}), **task_options(args)},
-            **overrides(args, TrainConfig, ("mass_curriculum", "yaw_curriculum")),
+            **overrides(args, TrainConfig, CURRICULUM_FIELDS),
             **{f"ppo_{name}": value for name, value in given.items()},
         )
-        model = train(config, args.out, progress=progress, init=args.init)
+        with tempfile.TemporaryDirectory() as folder:
+            if config.start_states == "expert":
+                config = replace(config, start_states=_expert_bank(config, Path(folder)))
+            model = train(config, args.out, progress=progress, init=args.init)
     print(f"policy saved to {model}")
     return 0

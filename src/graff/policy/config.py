@@ -187,6 +187,14 @@ class TrainConfig:
             at first, widening linearly to the whole range at ``steps`` env steps (None:
             the whole range throughout). Evaluation always spreads its yaws over the whole
             range.
+        start_states: a start-state bank (``.npz``, :mod:`graff.sim.start_states`; a path
+            relative to the run folder once training has copied it there) that a share of
+            the training episodes start from (None: every episode from the task's standard
+            start, as the paper trains; ``graff train --start-states expert`` records one
+            from the scripted expert). Evaluation always starts from the standard start.
+        start_share: the share of training resets that start from a banked state.
+        start_share_until: the env step by which the share has decayed linearly to zero (a
+            backward curriculum; None: the share stays fixed).
     """
 
     prior: str = "graff"
@@ -199,8 +207,19 @@ class TrainConfig:
     env: dict[str, Any] = field(default_factory=dict)
     mass_curriculum: tuple[float, int] | None = None
     yaw_curriculum: tuple[float, float, int] | None = None
+    start_states: str | None = None
+    start_share: float = 0.0
+    start_share_until: int | None = None
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.start_share <= 1.0:
+            raise TrainConfigError(f"start_share must be in [0, 1], got {self.start_share}")
+        if self.start_share > 0 and self.start_states is None:
+            raise TrainConfigError("start_share needs start_states (a start-state bank)")
+        if self.start_share_until is not None and self.start_share_until < 1:
+            raise TrainConfigError(
+                f"start_share_until must be a positive step, got {self.start_share_until}"
+            )
         object.__setattr__(self, "objects", tuple(self.objects))
         if self.yaw_curriculum is not None:
             low, high, steps = self.yaw_curriculum
@@ -273,6 +292,12 @@ class TrainConfig:
         low, high, steps = self.yaw_curriculum
         widened = min(1.0, max(0, step) / steps)
         return (low * (1.0 - widened), high + (1.0 - high) * widened)
+
+    def start_share_at(self, step: int) -> float:
+        """The share of resets from the start-state bank at env step ``step``."""
+        if self.start_share_until is None:
+            return self.start_share
+        return self.start_share * max(0.0, 1.0 - max(0, step) / self.start_share_until)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

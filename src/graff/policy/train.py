@@ -25,7 +25,7 @@ import logging
 import pickle
 import random
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, SupportsFloat, cast
 
@@ -47,6 +47,7 @@ from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import WorkerPoolVecEnv
 from graff.sim.rollout import REWARD_FIELDS, EpisodeLog
+from graff.sim.start_states import StartStateBank
 
 logger = logging.getLogger(__name__)
 
@@ -247,12 +248,25 @@ class Curricula(BaseCallback):
 
 
 def apply_curricula(venv: VecEnv, config: TrainConfig, step: int) -> None:
-    """Give every env the curricula's mass scale and yaw band at ``step`` (nothing for a
-    curriculum the config does not have)."""
+    """Give every env the curricula's mass scale, yaw band and start-state share at ``step``
+    (nothing for a curriculum the config does not have)."""
     if config.mass_curriculum is not None:
-        venv.env_method("set_mass_scale", config.mass_scale_at(step))
+        venv.env_method("set_curriculum", mass_scale=config.mass_scale_at(step))
     if config.yaw_curriculum is not None:
-        venv.env_method("set_yaw_band", *config.yaw_band_at(step))
+        venv.env_method("set_curriculum", yaw_band=config.yaw_band_at(step))
+    if config.start_states is not None:
+        venv.env_method("set_curriculum", start_share=config.start_share_at(step))
+
+
+START_STATES_FILE = "start_states.npz"
+"""A run's copy of its start-state bank (what a resume reads)."""
+
+
+def load_start_states(venv: VecEnv, config: TrainConfig, run: Path) -> None:
+    """Give every env the config's start-state bank (a path relative to ``run`` or absolute);
+    each env checks it fits its objects and task (one-line errors)."""
+    if config.start_states is not None:
+        venv.env_method("set_curriculum", start_states=str(run / config.start_states))
 
 
 @dataclass
@@ -387,6 +401,7 @@ def train(
     if (run / "config.json").exists():
         raise FileExistsError(f"{run}: already holds a run; use resume (graff train --resume)")
     start = None if init is None else TrainedPolicy(init)
+    bank = None if config.start_states is None else StartStateBank.load(config.start_states)
     set_random_seed(config.seed)
     # Before any torch op: the initial weights' orthogonal init differs in its last bits
     # with the number of threads, so a same-seed run is only identical with the same count.
@@ -396,8 +411,12 @@ def train(
     try:
         if start is not None:
             _check_init(start, venv, config)
+        load_start_states(venv, config, Path.cwd())
         apply_curricula(venv, config, 0)
         run.mkdir(parents=True, exist_ok=True)
+        if bank is not None:  # the run keeps its own copy: a resume needs nothing else
+            bank.save(run / START_STATES_FILE)
+            config = replace(config, start_states=START_STATES_FILE)
         write_json(
             run / "config.json",
             {
@@ -468,6 +487,7 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     )
     # The resets at the end of the last rollout used the scale set at that rollout's start.
     rollout = config.ppo.n_envs * config.ppo.n_steps
+    load_start_states(venv, config, run)
     apply_curricula(venv, config, model.num_timesteps - rollout)
     _restore_envs(model, venv, state.get("envs"))
     _set_rng_state(state["rng"])

@@ -39,6 +39,7 @@ from graff.sim.config import ConfigError, EnvConfig, reset_yaw_range
 from graff.sim.curriculum import ResetCurriculum
 from graff.sim.observations import observation_space, observe
 from graff.sim.rewards import chamfer_distance
+from graff.sim.start_states import StartStateBank, capture_state, restore_state
 from graff.sim.world import InstabilityMonitor, World, build_world
 
 logger = logging.getLogger(__name__)
@@ -189,17 +190,15 @@ class GraspEnv(gym.Env):
             raise ConfigError(f"unknown reset option(s) {sorted(unknown)}; allowed: yaw, object")
         self._world = self._get_world(self._choose_object(options.get("object")))
         self._world.set_mass_scale(self.curriculum.mass_scale)
+        bank, row = self.curriculum.start_states, None
         if "yaw" in options:
             yaw = float(options["yaw"])
+        elif (row := self.curriculum.draw_start(self.np_random, self.asset.name)) is not None:
+            yaw = float(bank.yaws[row])  # type: ignore[union-attr]  # a row implies a bank
         else:
             yaw = self.curriculum.draw_yaw(self.np_random, *self.yaw_range)
         model, data = self.model, self.data
-        mujoco.mj_resetData(model, data)
-        self._world.move_inside_limits(HOME_LIMIT_MARGIN)
-        adr = self._world.object_qpos
-        data.qpos[adr : adr + 3] = [0.0, 0.0, entities.TABLE_TOP_Z]
-        half = np.deg2rad(yaw) / 2
-        data.qpos[adr + 3 : adr + 7] = [np.cos(half), 0.0, 0.0, np.sin(half)]
+        self._world.place_at_start(yaw, HOME_LIMIT_MARGIN)
         self._target = self.actions.clip(self._actuated_qpos())
         data.ctrl[:] = self._target
         mujoco.mj_forward(model, data)
@@ -209,11 +208,17 @@ class GraspEnv(gym.Env):
         self._truth_local = (
             self._truth.points_at_reset(self) if self.asset.has_contact_map else None
         )
-        self.tracker.reset(self.source.points_at_reset(self), *self.object_pose())
+        local_points = self.source.points_at_reset(self)  # from the standard start's view
+        if row is not None:  # then the banked state, the affordance points as they were
+            restore_state(model, data, bank.states[row])  # type: ignore[union-attr]
+            self._target = bank.targets[row].copy()  # type: ignore[union-attr]
+            self.instability.rearm(data)
+        self.tracker.reset(local_points, *self.object_pose())
         state = self.measure(track=False)
         self._last_obs = self._observe(state)
         self._last_terms = self._terms(state)
-        return self._last_obs, {**self._info(state, terms={}), "yaw": yaw}
+        start = -1 if row is None else int(bank.steps[row])  # type: ignore[union-attr]
+        return self._last_obs, {**self._info(state, terms={}), "yaw": yaw, "start_step": start}
 
     def step(
         self, action: np.ndarray
@@ -239,13 +244,18 @@ class GraspEnv(gym.Env):
         reward = task.total_reward(terms, self.config.reward)
         return self._last_obs, reward, False, False, self._info(state, terms)
 
-    def set_mass_scale(self, scale: float) -> None:
-        """From the next reset on, the object's mass x ``scale`` (a training curriculum)."""
-        self.curriculum.set_mass_scale(scale)
-
-    def set_yaw_band(self, low: float, high: float) -> None:
-        """From the next reset on, start yaws from this band of the range (a curriculum)."""
-        self.curriculum.set_yaw_band(low, high)
+    def set_curriculum(self, **changes: Any) -> None:
+        """Change the reset curriculum from the next reset on (training only): ``mass_scale``
+        (x the object's mass), ``yaw_band`` (fractions of the yaw range), ``start_share`` (of
+        resets from the start-state bank) and ``start_states`` (a bank's path or None)."""
+        if "start_states" in changes:
+            path = changes.pop("start_states")
+            bank = None if path is None else StartStateBank.load(path)
+            if bank is not None:
+                size = len(capture_state(self.model, self.data))
+                bank.check_fits(self.config, [asset.name for asset in self._assets], size)
+            self.curriculum.start_states, self.curriculum.start_share = bank, 0.0
+        self.curriculum.update(**changes)
 
     def resume_state(self) -> dict[str, Any]:
         """What a resumed training run restores: whether the episode has not stepped yet and
@@ -286,23 +296,10 @@ class GraspEnv(gym.Env):
             affordance_distance = prior_distance
         else:
             affordance_distance = chamfer_distance(hand, self._truth_local @ rotation.T + position)
-        off_table = contacts.table == 0
-        lifted = bool(off_table and com[2] - self._rest_com_z > self.config.lift_height)
-        return task.StepState(
-            hand_points=hand,
-            affordance_points=affordance,
-            tracked_points=tracked,
-            object_com=com,
-            hand_object_contacts=contacts.hand,
-            thumb_contacts=contacts.thumb,
-            finger_contacts=contacts.finger,
-            object_table_contacts=contacts.table,
-            grabbed=contacts.thumb > 0 and contacts.finger > 0,
-            lifted=lifted,
-            held=task.is_held(contacts.thumb, contacts.finger, contacts.table, lifted),
-            prior_distance=prior_distance,
-            affordance_distance=affordance_distance,
-        )
+        return task.step_state(
+            hand, affordance, tracked, com, contacts, com[2] - self._rest_com_z,
+            self.config.lift_height, prior_distance, affordance_distance,
+        )  # fmt: skip
 
     # -------------------------------------------------------------- internals
     def _terms(self, state: task.StepState) -> dict[str, float]:

@@ -60,6 +60,38 @@ class StepState(NamedTuple):
     """Chamfer distance hand points to the ground-truth affordance points (NaN if unknown)."""
 
 
+def step_state(
+    hand_points: np.ndarray,
+    affordance_points: np.ndarray,
+    tracked_points: np.ndarray,
+    object_com: np.ndarray,
+    contacts: Any,
+    lift: float,
+    lift_height: float,
+    prior_distance: float,
+    affordance_distance: float,
+) -> StepState:
+    """A step's state from its measurements: ``contacts`` counts the object's contacts
+    (``hand``, ``thumb``, ``finger``, ``table``), ``lift`` is how far its centre of mass has
+    risen since the start; lifted means off the table and risen more than ``lift_height``."""
+    lifted = bool(contacts.table == 0 and lift > lift_height)
+    return StepState(
+        hand_points=hand_points,
+        affordance_points=affordance_points,
+        tracked_points=tracked_points,
+        object_com=object_com,
+        hand_object_contacts=contacts.hand,
+        thumb_contacts=contacts.thumb,
+        finger_contacts=contacts.finger,
+        object_table_contacts=contacts.table,
+        grabbed=contacts.thumb > 0 and contacts.finger > 0,
+        lifted=lifted,
+        held=is_held(contacts.thumb, contacts.finger, contacts.table, lifted),
+        prior_distance=prior_distance,
+        affordance_distance=affordance_distance,
+    )
+
+
 TERM_FUNCTIONS: dict[str, Callable[[StepState, float], float]] = {
     "success": lambda state, _: rewards.success_reward(state.held),
     "affordance": lambda state, threshold: rewards.affordance_reward(

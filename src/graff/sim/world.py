@@ -94,6 +94,15 @@ class World:
         mujoco.mj_setConst(self.model, self.data)  # the solver's mass-dependent constants
         self.mass_scale = scale
 
+    def place_at_start(self, yaw: float, margin_fraction: float) -> None:
+        """The task's standard start: the model's home pose moved inside the joint limits
+        (:meth:`move_inside_limits`), the object upright on the table at ``yaw`` degrees."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.move_inside_limits(margin_fraction)
+        adr, half = self.object_qpos, np.deg2rad(yaw) / 2
+        self.data.qpos[adr : adr + 3] = [0.0, 0.0, entities.TABLE_TOP_Z]
+        self.data.qpos[adr + 3 : adr + 7] = [np.cos(half), 0.0, 0.0, np.sin(half)]
+
     def move_inside_limits(self, margin_fraction: float) -> None:
         """Move every actuated joint clear of its limits' margins by ``margin_fraction`` of
         its range: at the model's home pose several joints sit at a limit, whose constraint
