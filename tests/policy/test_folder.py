@@ -72,7 +72,9 @@ class Payload:
         return (exec, (f"open({str(self.marker)!r}, 'w').close()",))
 
 
-def _make_run(folder: Path, network: str, image: bool) -> tuple[PPO, dict[str, RunningMeanStd]]:
+def _make_run(
+    folder: Path, network: str, image: bool, use_sde: bool = False
+) -> tuple[PPO, dict[str, RunningMeanStd]]:
     """A training run directory as ``graff train`` leaves it, from an untrained model with
     made-up normaliser statistics."""
     kwargs = {**policy_kwargs(network, 64), "log_std_init": -0.5}
@@ -85,6 +87,7 @@ def _make_run(folder: Path, network: str, image: bool) -> tuple[PPO, dict[str, R
         batch_size=8,
         device="cpu",
         seed=0,
+        use_sde=use_sde,
     )
     rng = np.random.default_rng(0)
     obs_rms = {}
@@ -112,14 +115,17 @@ def _observations(image: bool, n: int = 8) -> list[dict[str, np.ndarray]]:
 
 
 @pytest.mark.parametrize(
-    "network, image", [("graff", True), ("mlp", False)], ids=["graff-image", "mlp-state"]
+    "network, image, sde",
+    [("graff", True, False), ("mlp", False, False), ("mlp", False, True)],
+    ids=["graff-image", "mlp-state", "mlp-gsde"],
 )
-def test_an_exported_folder_acts_exactly_as_the_model(tmp_path, network, image, no_unpickling):
-    model, obs_rms = _make_run(tmp_path / "run", network, image)
+def test_an_exported_folder_acts_exactly_as_the_model(tmp_path, network, image, sde, no_unpickling):
+    model, obs_rms = _make_run(tmp_path / "run", network, image, use_sde=sde)
     out = export_policy(tmp_path / "run", tmp_path / "shipped")
     assert not [p.name for p in out.rglob("*") if p.suffix in (".zip", ".pkl")]
     description = json.loads((out / NETWORK_JSON).read_text())
     assert description["network"] == network and description["log_std_init"] == -0.5
+    assert description["use_sde"] is sde
     assert description["normalizer"]["keys"] == list(NORMALISED)
     with no_unpickling():
         loaded = TrainedPolicy(out)

@@ -83,6 +83,12 @@ class PPOConfig:
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian actions (0: unit variance, the
     paper's)."""
+    use_sde: bool = False
+    """State-dependent exploration (gSDE, SB3's ``use_sde``): the action noise is a function
+    of the policy's features, drawn afresh every ``sde_sample_freq`` steps, so exploration
+    is smooth over time instead of independent per step (off: the paper's Gaussian)."""
+    sde_sample_freq: int = -1
+    """Steps between new gSDE noise matrices (-1: once per rollout)."""
     device: str = "auto"
     torch_threads: int = 1
     """CPU threads of the learner. One keeps results identical across machines (the thread

@@ -141,10 +141,11 @@ def describe_network(policy: ActorCriticPolicy, kwargs: Mapping[str, Any]) -> di
     folder can be rebuilt into."""
     if type(policy) is not MultiInputActorCriticPolicy:
         raise ValueError(f"a {type(policy).__name__} is not one of graff's policies")
-    if policy.use_sde or policy.squash_output:
-        raise ValueError("policies with state-dependent exploration are not supported")
+    if policy.squash_output:
+        raise ValueError("policies with squashed outputs are not graff's")
     given = dict(kwargs)
     log_std_init = float(given.pop("log_std_init", 0.0))
+    given.pop("use_sde", None)  # PPO passes use_sde to the policy too
     arch = given.get("net_arch")
     width = int(arch["pi"][0]) if isinstance(arch, dict) and arch.get("pi") else HIDDEN
     network = next((n for n in NETWORKS if given == policy_kwargs(n, width)), None)
@@ -157,6 +158,7 @@ def describe_network(policy: ActorCriticPolicy, kwargs: Mapping[str, Any]) -> di
         "network": network,
         "net_width": width,
         "log_std_init": log_std_init,
+        "use_sde": bool(policy.use_sde),
         "observation_space": {
             key: box_to_json(space) for key, space in observation_space.spaces.items()
         },
@@ -180,6 +182,7 @@ def build_policy(description: Mapping[str, Any], device: str = "cpu") -> ActorCr
     kwargs = {
         **policy_kwargs(network, int(description["net_width"])),
         "log_std_init": float(description["log_std_init"]),
+        "use_sde": bool(description.get("use_sde", False)),
     }
     policy = MultiInputActorCriticPolicy(observation_space, action_space, lambda _: 0.0, **kwargs)
     return policy.to(device)

@@ -373,6 +373,8 @@ def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
         "ent_coef": ppo.ent_coef,
         "vf_coef": ppo.vf_coef,
         "max_grad_norm": ppo.max_grad_norm,
+        "use_sde": ppo.use_sde,
+        "sde_sample_freq": ppo.sde_sample_freq,
         "policy_kwargs": {
             **policy_kwargs(ppo.network, ppo.net_width),
             "log_std_init": ppo.log_std_init,
