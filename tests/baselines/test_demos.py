@@ -101,6 +101,7 @@ def test_recorded_episode_is_a_success_and_replays_exactly(recorded):
     assert demos.attrs["expert"]["cup"]["successes"] == 1
     (episode,) = demos.episodes
     assert len(episode) == 200 and episode.held[-50:].all()
+    assert 180.0 <= episode.yaw <= 360.0  # the cup's own start-yaw range, where evaluation is
     assert episode.executed_actions is None and demos.attrs["action_noise"] == 0
     assert demos.observation_shapes == {"proprio": (60,), "distances": (600,)}
     _assert_replays_exactly(episode)

@@ -39,7 +39,7 @@ import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import h5py
@@ -52,11 +52,13 @@ from graff.io import atomic_write
 from graff.sim.config import STATE_OBS
 from graff.sim.task import HOLD_STEPS, episode_success
 
+if TYPE_CHECKING:
+    from graff.sim.grasp_env import GraspEnv
+
 logger = logging.getLogger(__name__)
 
 FORMAT = "graff-demos"
 FORMAT_VERSION = 1
-YAW_RANGE_DEG = (0.0, 180.0)
 ATTEMPTS_PER_DEMO = 4
 """Default cap on attempts per object: this many per demonstration wanted."""
 
@@ -322,8 +324,9 @@ def record_demos(
 ) -> dict[str, ObjectRecord]:
     """Record ``per_object`` successful expert episodes per object into the HDF5 file ``out``.
 
-    Each attempt resets with a seed and a yaw uniform in [0, 180] degrees, both drawn from a
-    generator seeded by ``seed`` and the object's name. An object stops after
+    Each attempt resets with a seed and a yaw uniform over the object's own start-yaw range
+    (the task's, :attr:`graff.sim.grasp_env.GraspEnv.yaw_range`, where evaluation starts),
+    both drawn from a generator seeded by ``seed`` and the object's name. An object stops after
     ``max_attempts`` attempts (default ``4 * per_object``), with a warning if it is short.
 
     Args:
@@ -354,11 +357,12 @@ def record_demos(
             options = {**(env or {}), "object": name, "obs": list(obs), "prior": prior}
             environment = gym.make(graff.ENV_ID, **options)
             expert = ScriptedExpert(environment)
+            yaw_range = cast("GraspEnv", environment.unwrapped).yaw_range
             rng = np.random.default_rng([seed, zlib.crc32(name.encode())])
             kept = attempts = 0
             while kept < per_object and attempts < max_attempts:
                 attempts += 1
-                episode_seed, yaw = int(rng.integers(2**31)), float(rng.uniform(*YAW_RANGE_DEG))
+                episode_seed, yaw = int(rng.integers(2**31)), float(rng.uniform(*yaw_range))
                 episode = _demonstrate(
                     environment, expert, episode_seed, yaw, options, action_noise
                 )
