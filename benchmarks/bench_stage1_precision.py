@@ -11,33 +11,18 @@ ratio.
 from __future__ import annotations
 
 import argparse
-import time
 from dataclasses import replace
 from pathlib import Path
 
-import torch
-
 from graff.affordance.config import PRESETS
-from graff.affordance.model import build_model
-from graff.affordance.train import native_bf16, train_step
+from graff.affordance.train import native_bf16, resolve_precision, time_steps
 from graff.io import command_line, write_json
 
 
 def step_ms(precision: str, repeats: int) -> float:
     """Milliseconds per image of one training step of the cpu preset at ``precision``."""
     config = replace(PRESETS["cpu"], precision=precision)
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(0)
-    size, batch = config.model.image_size, config.batch_size
-    model = build_model(config.model).to(memory_format=torch.channels_last)
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
-    x = torch.randn(batch, 3, size, size)
-    y = torch.rand(batch, 1, size, size) > 0.5
-    for k in range(repeats + 2):  # two warm-up steps
-        if k == 2:
-            start = time.perf_counter()
-        train_step(model, optimiser, x, y, config)
-    return (time.perf_counter() - start) / repeats / batch * 1000
+    return time_steps(config, steps=repeats, warmup=2)["train"] * 1000
 
 
 def main() -> None:
@@ -51,7 +36,7 @@ def main() -> None:
     if args.out:
         write_json(args.out, {
             "command": command_line(), "threads": PRESETS["cpu"].threads,
-            "native_bf16": native_bf16(), "ms_per_image": rows,
+            "native_bf16": native_bf16(), "auto": resolve_precision("auto"), "ms_per_image": rows,
             "speedup_bf16": rows["fp32"] / rows["bf16"],
         })  # fmt: skip
 

@@ -15,7 +15,7 @@ TINY_MODEL = ModelConfig(
     encoder="resnet18", image_size=64, pyramid_channels=16, segmentation_channels=32
 )
 TINY_TRAIN = TrainConfig(model=TINY_MODEL, loss="dice+bce", lr=1e-3, batch_size=4, epochs=4,
-                         threads=1)  # fmt: skip
+                         threads=1, precision="fp32")  # fmt: skip
 
 
 def render_tiny(out: Path, objects: list[str], workers: int = 1) -> dict:

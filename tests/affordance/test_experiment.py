@@ -30,7 +30,9 @@ def fake_stage(monkeypatch, tmp_path):
         return {"mean_iou": 0.5}, ONE_SAMPLE, None
 
     monkeypatch.setattr(exp, "render_dataset", render)
-    monkeypatch.setattr(exp, "train", lambda *a, **k: {"train_time_s": 1.0, "best_val_iou": 0.5})
+    monkeypatch.setattr(exp, "train", lambda *a, **k: {
+        "train_time_s": 1.0, "best_val_iou": 0.5, "precision": "fp32",
+    })  # fmt: skip
     monkeypatch.setattr(exp, "evaluate", evaluate)
     monkeypatch.setattr(exp, "pick_examples", lambda data, preds: [])
     monkeypatch.setattr(exp, "save_figure", lambda path, panels, columns: path)
@@ -52,6 +54,7 @@ def test_builtin_model_is_scored_on_its_splits_and_every_evaluation_set(fake_sta
     held_out = rendered["instances"]["objects"]
     assert "seen-object-1" in held_out and not any(name.endswith("-0") for name in held_out)
     assert {"test", "train", "novel", "instances", "contactdb"} <= set(results)
+    assert results["train_config"]["precision"] == "fp32"  # as training resolved "auto"
     assert (tmp / "r.json").exists()
 
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 LOSSES = ("dice", "dice+bce")
 LR_SCHEDULES = ("constant", "cosine")
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = ("auto", "fp32", "bf16")
+"""Stage I training precisions; ``auto`` resolves to one of the others on the machine."""
 IMAGE_SIZE = 256
 """Side (pixels) of the object-centred crops: both presets' input and rendering's default."""
 
@@ -58,9 +59,12 @@ class TrainConfig:
         flip: random horizontal flips of the training images (and masks).
         seed: seeds the initial weights, the data order and the flips.
         threads: torch CPU threads.
-        precision: ``"fp32"``, or ``"bf16"``: the forward pass under CPU autocast to
-            bfloat16 (weights, optimiser and loss stay float32). bf16 is fast only on CPUs with
-            AVX512-BF16 or AMX; elsewhere it is emulated and slower.
+        precision: ``"auto"``, ``"fp32"`` or ``"bf16"``: the forward pass under CPU
+            autocast to bfloat16 (weights, optimiser and loss stay float32). bf16 is fast
+            only on CPUs with AVX512-BF16 or AMX; elsewhere it is emulated and slower.
+            ``auto`` is bf16 on such a CPU and fp32 elsewhere, resolved once when a run
+            starts (:func:`graff.affordance.train.resolve_precision`); the run records the
+            resolved value.
         threshold: probability above which a pixel counts as affordance (validation).
     """
 
@@ -73,7 +77,7 @@ class TrainConfig:
     flip: bool = True
     seed: int = 0
     threads: int = 2
-    precision: str = "fp32"
+    precision: str = "auto"
     threshold: float = 0.5
 
     def __post_init__(self) -> None:
@@ -97,7 +101,8 @@ PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(model=ModelConfig(encoder="resnet50"), lr=1e-4, batch_size=8, epochs=20),
     # Trains from scratch on two CPU cores: ResNet-18 encoder, the paper's 256-pixel input
     # (at 128 pixels the FPN's stride-4 output cannot draw thin contact regions: docs/notes.md,
-    # "Stage I at the paper's resolution"), bfloat16 autocast, the learning rate decayed to 0.
+    # "Stage I at the paper's resolution"), bfloat16 autocast where the CPU runs it natively
+    # (precision "auto"), the learning rate decayed to 0.
     "cpu": TrainConfig(
         model=ModelConfig(encoder="resnet18", pyramid_channels=128, segmentation_channels=64),
         loss="dice+bce",
@@ -106,7 +111,6 @@ PRESETS: dict[str, TrainConfig] = {
         batch_size=8,
         epochs=22,
         threads=2,
-        precision="bf16",
     ),
 }
 """Named configurations (``--preset``)."""
@@ -138,8 +142,8 @@ class Experiment:
         train_on: ``"builtin"`` (the seen categories) or ``"contactdb"`` (the real scans,
             split 80:10:10 by view as the paper splits its 16 objects).
         epochs: training epochs (None: the preset's).
-        precision: ``fp32``, or ``bf16`` (fast on CPUs with AVX512-BF16 or AMX); None: the
-            preset's.
+        precision: ``auto``, ``fp32`` or ``bf16`` (see :class:`TrainConfig`); None: the
+            preset's (``auto``).
         per_object: training-set samples per object (spread over its instances); None:
             1,200 views in all (``TRAIN_VIEWS``) shared equally by the objects, so a model
             trains as long on the 16 built-in categories as on the 12 ContactDB scans.

@@ -104,7 +104,7 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
         "experiment": {
             k: str(v) if isinstance(v, Path) else v for k, v in asdict(experiment).items()
         },
-        "train_config": asdict(config),
+        "train_config": asdict(replace(config, precision=summary["precision"])),
         "images": {name: manifest["counts"] for name, manifest in sets.items()},
         "render_time_s": {name: manifest["render_time_s"] for name, manifest in sets.items()},
         "train_time_s": summary["train_time_s"],

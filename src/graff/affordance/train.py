@@ -4,9 +4,10 @@ One epoch is a pass over the training split in a seeded random order, with rando
 horizontal flips; after each epoch the model is scored on the validation split (mean IoU at
 threshold 0.5, see :mod:`graff.affordance.evaluate`) and the best model so far is kept.
 
-A run folder holds::
+The precision ``auto`` is resolved when a run starts (:func:`resolve_precision`) and kept on
+resume; the run folder's files hold the resolved one. A run folder holds::
 
-    config.json        the TrainConfig and the dataset it trained on
+    config.json        the TrainConfig (precision resolved) and the dataset it trained on
     last.pt            model, optimiser, epoch, RNG states, history (resume point)
     best.pt            the checkpoint with the best validation IoU
     history.json       per-epoch loss, validation IoU and time
@@ -41,7 +42,7 @@ from graff.affordance.model import (
     to_input,
 )
 from graff.affordance.storage import SplitData, load_manifest, load_split
-from graff.io import write_json
+from graff.io import read_json, write_json
 
 logger = logging.getLogger(__name__)
 
@@ -60,6 +61,7 @@ def train(
     last_path = out / "last.pt"
     if last_path.exists() and not resume:
         raise ValueError(f"{last_path}: a run exists here; pass --resume or choose another --out")
+    config = replace(config, precision=_run_precision(config.precision, out, resume))
     torch.set_num_threads(config.threads)
     train_data, val_data = load_split(data_dir, "train"), load_split(data_dir, "val")
     render_config = load_manifest(data_dir)["settings"]["render"]
@@ -133,6 +135,7 @@ def train(
         "best_val_iou": state["best_iou"],
         "epochs": state["epoch"],
         "train_time_s": round(state["elapsed_s"], 1),
+        "precision": config.precision,
         "history": state["history"],
     }
     write_json(out / "summary.json", summary)
@@ -146,7 +149,10 @@ def train_step(
     y: torch.Tensor,
     config: TrainConfig,
 ) -> float:
-    """One optimiser step on a batch (channels-last, under ``config.precision``); the loss."""
+    """One optimiser step on a batch (channels-last, under ``config.precision``, which must
+    be resolved); the loss."""
+    if config.precision == "auto":
+        raise ValueError("train_step needs a resolved precision (see resolve_precision)")
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16"):
         logits = model(x.contiguous(memory_format=torch.channels_last))
     loss = _loss(config.loss, logits.float(), y)
@@ -156,12 +162,69 @@ def train_step(
     return loss.item()
 
 
+def time_steps(config: TrainConfig, steps: int = 1, warmup: int = 1) -> dict[str, float]:
+    """Seconds per image of ``config``'s FPN (random weights, a batch of random images):
+    ``train``, a :func:`train_step` at ``config.precision`` (resolved), and ``predict``, a
+    forward pass in evaluation; each timed over ``steps`` batches after ``warmup`` more."""
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    size, batch = config.model.image_size, config.batch_size
+    model = build_model(config.model).to(memory_format=torch.channels_last)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    x = torch.randn(batch, 3, size, size)
+    y = torch.rand(batch, 1, size, size) > 0.5
+    images = np.random.default_rng(config.seed).integers(0, 256, (batch, size, size, 3), np.uint8)
+    timed = {
+        "train": lambda: train_step(model, optimiser, x, y, config),
+        "predict": lambda: predict_probabilities(model, images, batch_size=batch),
+    }
+    seconds = {}
+    for name, run in timed.items():
+        for _ in range(warmup):
+            run()
+        start = time.perf_counter()
+        for _ in range(steps):
+            run()
+        seconds[name] = (time.perf_counter() - start) / steps / batch
+    return seconds
+
+
 def native_bf16() -> bool:
     """Whether oneDNN runs bfloat16 natively on this CPU (AVX512-BF16 or AMX)."""
     try:
         return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
     except (AttributeError, RuntimeError):
         return False
+
+
+def resolve_precision(precision: str) -> str:
+    """``precision`` with ``"auto"`` resolved: ``"bf16"`` where this CPU runs bfloat16
+    natively (:func:`native_bf16`), ``"fp32"`` elsewhere; ``fp32`` and ``bf16`` unchanged."""
+    if precision != "auto":
+        return precision
+    return "bf16" if native_bf16() else "fp32"
+
+
+def describe_precision(requested: str, resolved: str) -> str:
+    """One line saying which precision Stage I trains in, and why when it was ``auto``."""
+    if requested != "auto":
+        return f"Stage I precision: {resolved}"
+    native = "runs bfloat16 natively" if resolved == "bf16" else "has no native bfloat16"
+    why = f"this CPU {native} (AVX512-BF16 or AMX)"
+    return f"Stage I precision: {resolved} (auto: {why})"
+
+
+def _run_precision(precision: str, out: Path, resume: bool) -> str:
+    """The run's precision: ``auto`` resolved on this machine, or as the resumed run chose it."""
+    saved = out / "config.json"
+    if precision == "auto" and resume and (out / "last.pt").exists() and saved.is_file():
+        chosen = str(read_json(saved)["train"]["precision"])
+        logger.info("Stage I precision: %s (auto, as the run being resumed chose)", chosen)
+        return chosen
+    resolved = resolve_precision(precision)
+    if precision == "auto":
+        logger.info(describe_precision(precision, resolved))
+    return resolved
 
 
 def epoch_lr(config: TrainConfig, epoch: int) -> float:

@@ -75,7 +75,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--preset",
         choices=("cpu", "paper"),
         default="cpu",
-        help="cpu: ResNet-18 from scratch, 256 px, bfloat16; paper: ResNet-50, 256 px",
+        help="cpu: ResNet-18 from scratch, 256 px; paper: ResNet-50, 256 px",
     )
     add_config_options(train, TrainConfig, TRAIN_FIELDS, defaults="the preset's",
                        choices={"loss": LOSSES, "lr_schedule": LR_SCHEDULES,
