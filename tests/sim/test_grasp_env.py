@@ -76,7 +76,7 @@ def test_an_object_knocked_off_lands_on_the_floor_and_the_episode_goes_on(block)
     env = make(block, obs=("proprio", "distances"))
     env.reset(seed=0, options={"yaw": 0.0})
     unwrapped = env.unwrapped
-    adr = unwrapped._world.object_qpos
+    adr = unwrapped.world.object_qpos
     unwrapped.data.qpos[adr] = 0.6  # beyond the table's edge (half size 0.45 m)
     mujoco.mj_forward(unwrapped.model, unwrapped.data)
     for _ in range(120):
@@ -131,7 +131,7 @@ def test_force_lift_registers_lifted_without_grab(block):
     env.reset(seed=0, options={"yaw": 0.0})
     unwrapped = env.unwrapped
     assert perturb(unwrapped, "+z", force=25.0, steps=15) == {"held": False, "held_steps": 0}
-    body = unwrapped._world.object_body
+    body = unwrapped.world.object_body
     unwrapped.data.xfrc_applied[body, 2] = 25.0  # test-only lift: 1 kg weighs 9.81 N
     for _ in range(10):
         _, _, _, _, info = env.step(unwrapped.hold_action())
@@ -160,7 +160,7 @@ def test_affordance_points_move_rigidly_with_the_object(block):
     env.reset(seed=0, options={"yaw": 0.0})
     unwrapped = env.unwrapped
     before = unwrapped.affordance_points().copy()
-    adr = unwrapped._world.object_qpos
+    adr = unwrapped.world.object_qpos
     unwrapped.data.qpos[adr : adr + 3] = [0.05, -0.02, 0.10]
     half = np.deg2rad(40) / 2
     unwrapped.data.qpos[adr + 3 : adr + 7] = [np.cos(half), np.sin(half), 0, 0]
@@ -200,7 +200,7 @@ def test_tracking_failure_freezes_points_for_20_steps(block):
     env.reset(seed=0, options={"yaw": 0.0})
     unwrapped = env.unwrapped
     frozen = unwrapped.tracker.tracked.copy()
-    unwrapped.data.xfrc_applied[unwrapped._world.object_body, 2] = 25.0  # move the object up
+    unwrapped.data.xfrc_applied[unwrapped.world.object_body, 2] = 25.0  # move the object up
     _, _, _, _, info = env.step(unwrapped.hold_action())  # a failure starts here...
     unwrapped.tracker.failure_rate = 0.0  # ...and no other follows
     for _ in range(19):

@@ -44,7 +44,7 @@ def test_one_finger_touching_a_lifted_object_is_not_held(block):
     data = unwrapped.data
     # Teleport the block up against the index fingertip, off the table.
     tip = data.site("S_fftip").xpos.copy()
-    adr = unwrapped._world.object_qpos
+    adr = unwrapped.world.object_qpos
     data.qpos[adr : adr + 3] = tip - np.array([0.0, 0.0, 0.125])
     data.qvel[:] = 0
     mujoco.mj_forward(unwrapped.model, data)
@@ -234,7 +234,7 @@ def test_reward_values_under_each_prior(block, scale):
     assert total == pytest.approx(scale * expected)  # not held: the success term is 0
 
     env, _, total, info = _step_info(block, "com", {"com": scale})
-    com = env.data.xipos[env._world.object_body]
+    com = env.data.xipos[env.world.object_body]
     expected = -max(0.0, np.linalg.norm(hand[-1] - com) - env.config.distance_threshold)
     assert info["reward_com"] == pytest.approx(expected, abs=1e-3)
     assert total == pytest.approx(scale * info["reward_com"])
@@ -251,7 +251,7 @@ def test_distances_are_hand_point_major_and_proprio_is_qpos_then_qvel(block):
     np.testing.assert_allclose(obs["proprio"][:30], env.data.qpos[:30], atol=1e-6)
     np.testing.assert_allclose(obs["proprio"][30:], env.data.qvel[:30], atol=1e-5)
     env, obs, _, _ = _step_info(block, "none")
-    com = env.data.xipos[env._world.object_body]
+    com = env.data.xipos[env.world.object_body]
     np.testing.assert_allclose(obs["distances"], com - env.hand_points()[-1], atol=1e-6)
 
 

@@ -9,6 +9,10 @@
   keeps acting, the six pushes one after another).
 - **Functionality**: a successful grasp whose hand points lie within a Chamfer-distance
   threshold of the ground-truth affordance region.
+- **Contact on the affordance region** (beside functionality, which a grasp next to the
+  functional part passes): the share of the hand's contact force on the region at the end
+  of the episode (:mod:`graff.evaluation.contacts`), and the share of successful grasps
+  where most of it is.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from graff.evaluation.contacts import MOST_OF_THE_FORCE
 from graff.sim.task import HOLD_STEPS  # noqa: F401  (the success metric's names, defined there)
 from graff.sim.task import episode_success as grasp_success  # noqa: F401
 
@@ -55,6 +60,10 @@ class EpisodeOutcome:
     affordance_distance: float
     return_: float
     unstable: bool
+    affordance_contact_share: float | None = None
+    """Share of the hand's contact force on the affordance region at the end of the episode
+    (0 without contact; NaN without a contact map; None: not measured, as in journals
+    written before the measure)."""
 
     def as_row(self) -> dict:
         row = dict(self.__dict__)
@@ -78,7 +87,10 @@ class GraspMetrics:
     ``functional_grasps`` the share of all episodes that are functional grasps; ``unstable``
     the share of episodes a simulation instability ended. ``mean_held_steps`` (steps held
     anywhere in an episode) and ``holding_at_all`` (the share of episodes that held the
-    object at some step) show progress short of success.
+    object at some step) show progress short of success. ``contact_on_affordance`` is the
+    mean share of the hand's contact force on the affordance region over the successful
+    grasps and ``contact_functionality`` the share of successful grasps where more than half
+    of it is (both None when none succeeded).
     """
 
     episodes: int
@@ -90,6 +102,8 @@ class GraspMetrics:
     unstable: float
     mean_held_steps: float
     holding_at_all: float
+    contact_on_affordance: float | None = None
+    contact_functionality: float | None = None
 
     def as_dict(self) -> dict[str, float | None]:
         """The JSON form (the ``per_object`` and ``mean`` rows of ``--json``)."""
@@ -103,6 +117,11 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         raise ValueError("no episodes to summarise")
     successes = sum(o.success for o in outcomes)
     functional = sum(o.functional for o in outcomes)
+    shares = [
+        share
+        for o in outcomes
+        if o.success and (share := o.affordance_contact_share) is not None and np.isfinite(share)
+    ]
     return GraspMetrics(
         episodes=n,
         success=successes / n,
@@ -113,6 +132,10 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         unstable=sum(o.unstable for o in outcomes) / n,
         mean_held_steps=sum(o.total_held_steps for o in outcomes) / n,
         holding_at_all=sum(o.total_held_steps > 0 for o in outcomes) / n,
+        contact_on_affordance=float(np.mean(shares)) if shares else None,
+        contact_functionality=(
+            float(np.mean([share > MOST_OF_THE_FORCE for share in shares])) if shares else None
+        ),
     )
 
 
@@ -132,7 +155,14 @@ def mean_metrics(rows: Sequence[GraspMetrics]) -> GraspMetrics:
         unstable=float(np.mean([r.unstable for r in rows])),
         mean_held_steps=float(np.mean([r.mean_held_steps for r in rows])),
         holding_at_all=float(np.mean([r.holding_at_all for r in rows])),
+        contact_on_affordance=_mean_measured([r.contact_on_affordance for r in rows]),
+        contact_functionality=_mean_measured([r.contact_functionality for r in rows]),
     )
+
+
+def _mean_measured(values: Sequence[float | None]) -> float | None:
+    measured = [v for v in values if v is not None]
+    return float(np.mean(measured)) if measured else None
 
 
 def _nanmean(values: Sequence[float]) -> float:

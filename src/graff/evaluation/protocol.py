@@ -15,7 +15,7 @@ import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 import graff  # noqa: F401  (registers graff/Grasp-v0)
 from graff.evaluation import metrics
+from graff.evaluation.contacts import grasp_contact_share
 from graff.evaluation.journal import EpisodeJournal
 from graff.evaluation.stability import stability_test, stability_test_with_policy
 from graff.io import atomic_write, command_line, write_json
@@ -34,7 +35,7 @@ from graff.sim.policy import Policy
 from graff.sim.rollout import rollout
 
 if TYPE_CHECKING:
-    pass
+    from graff.sim.grasp_env import GraspEnv
 
 logger = logging.getLogger(__name__)
 
@@ -124,6 +125,7 @@ def run_episode(
     episode = rollout(env, policy, seed=seed, yaw=yaw)
     log, info = episode.log, episode.log.info
     success = log.success(config.hold_steps)
+    contact_share = grasp_contact_share(cast("GraspEnv", env.unwrapped))
     stable = False
     if success and config.stability:
         if config.stability_protocol == "policy":
@@ -147,6 +149,7 @@ def run_episode(
         affordance_distance=float(info["affordance_distance"]),
         return_=log.return_,
         unstable=log.unstable,
+        affordance_contact_share=contact_share,
     )
 
 

@@ -62,6 +62,8 @@ Sec. III-B)."""
 HAND_ROOT_BODY = "forearm"
 OBJECT_BODY = "object"
 OBJECT_JOINT = "object_free"
+OBJECT_PIECE_GEOM = "object_collision_"
+"""Names of the object's collision geoms: this prefix, then the piece's index."""
 EGO_CAMERA = "egocentric"
 THIRD_PERSON_CAMERA = "third_person"
 
@@ -194,7 +196,7 @@ def add_object(
         mesh.uservert = (np.asarray(piece.vertices) * scale).ravel().tolist()
         mesh.userface = np.asarray(piece.faces).ravel().tolist()
         body.add_geom(
-            name=f"object_collision_{k}",
+            name=f"{OBJECT_PIECE_GEOM}{k}",
             type=mujoco.mjtGeom.mjGEOM_MESH,
             meshname=mesh.name,
             mass=float(mass * volume / volumes.sum()),

@@ -92,13 +92,13 @@ class GraspEnv(gym.Env):
         needs_truth = self.config.uses_affordances and isinstance(self.source, GroundTruthSource)
         self._assets = [_resolve(name, self.config, needs_truth) for name in self.config.objects]
         self._worlds: dict[int, World] = {}
-        self._world = self._get_world(0)
+        self.world = self._get_world(0)  # the current object's scene (sim.world.World)
         self.actions = ActionMap(self.model, self.config.action_mode, self.config.action_delta)
         self._target = self.actions.clip(self._actuated_qpos())
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.model.nu,), dtype=np.float32)
         self.observation_space = observation_space(self.config, self.model.nu)
         height, width = self.config.image_size
-        self._K = intrinsics(float(self.model.cam_fovy[self._world.ego_camera]), width, height)
+        self._K = intrinsics(float(self.model.cam_fovy[self.world.ego_camera]), width, height)
         self._last_obs: dict[str, np.ndarray] | None = None
         self._last_info: dict[str, Any] = {}
         self._last_terms: dict[str, float] = {}
@@ -114,20 +114,20 @@ class GraspEnv(gym.Env):
     # --------------------------------------------------------------- access
     @property
     def model(self) -> mujoco.MjModel:
-        return self._world.model
+        return self.world.model
 
     @property
     def data(self) -> mujoco.MjData:
-        return self._world.data
+        return self.world.data
 
     @property
     def asset(self) -> ObjectAsset:
-        return self._world.asset
+        return self.world.asset
 
     @property
     def object_body(self) -> int:
         """The object's body id in :attr:`model`."""
-        return self._world.object_body
+        return self.world.object_body
 
     @property
     def object_scale(self) -> float:
@@ -136,7 +136,7 @@ class GraspEnv(gym.Env):
     @property
     def object_mass(self) -> float:
         """The current object's mass in kg, as simulated."""
-        return float(self.model.body_mass[self._world.object_body])
+        return float(self.model.body_mass[self.world.object_body])
 
     @property
     def dt(self) -> float:
@@ -154,12 +154,12 @@ class GraspEnv(gym.Env):
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Object body position (3,) and rotation matrix (3, 3) in the world."""
-        body = self._world.object_body
+        body = self.world.object_body
         return self.data.xpos[body].copy(), self.data.xmat[body].reshape(3, 3).copy()
 
     def hand_points(self) -> np.ndarray:
         """World positions (10, 3) of the M hand points (5 tips, 4 proximal phalanges, palm)."""
-        return self.data.site_xpos[self._world.hand_point_sites]
+        return self.data.site_xpos[self.world.hand_point_sites]
 
     def affordance_points(self) -> np.ndarray:
         """True (noise-free, untracked) world positions of the source's N affordance points."""
@@ -175,8 +175,8 @@ class GraspEnv(gym.Env):
 
     def render_egocentric(self) -> tuple[np.ndarray, np.ndarray, CameraPose, np.ndarray]:
         """Egocentric RGB (H, W, 3), metric depth (H, W), camera pose and intrinsics K."""
-        rgb, depth = self._world.ego_rgbd(*self.config.image_size)
-        return rgb, depth, CameraPose.of(self.data, self._world.ego_camera), self._K
+        rgb, depth = self.world.ego_rgbd(*self.config.image_size)
+        return rgb, depth, CameraPose.of(self.data, self.world.ego_camera), self._K
 
     # ----------------------------------------------------------------- API
     def reset(
@@ -188,8 +188,8 @@ class GraspEnv(gym.Env):
         unknown = set(options) - {"yaw", "object"}
         if unknown:
             raise ConfigError(f"unknown reset option(s) {sorted(unknown)}; allowed: yaw, object")
-        self._world = self._get_world(self._choose_object(options.get("object")))
-        self._world.set_mass_scale(self.curriculum.mass_scale)
+        self.world = self._get_world(self._choose_object(options.get("object")))
+        self.world.set_mass_scale(self.curriculum.mass_scale)
         bank, row = self.curriculum.start_states, None
         if "yaw" in options:
             yaw = float(options["yaw"])
@@ -198,11 +198,11 @@ class GraspEnv(gym.Env):
         else:
             yaw = self.curriculum.draw_yaw(self.np_random, *self.yaw_range)
         model, data = self.model, self.data
-        self._world.place_at_start(yaw, HOME_LIMIT_MARGIN)
+        self.world.place_at_start(yaw, HOME_LIMIT_MARGIN)
         self._target = self.actions.clip(self._actuated_qpos())
         data.ctrl[:] = self._target
         mujoco.mj_forward(model, data)
-        self._rest_com_z = float(data.xipos[self._world.object_body, 2])
+        self._rest_com_z = float(data.xipos[self.world.object_body, 2])
         self.instability.rearm(data)
         self._steps = 0
         self._truth_local = (
@@ -272,7 +272,7 @@ class GraspEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        return self._world.video_frame(entities.follow_camera(self.data, self.object_body))
+        return self.world.video_frame(entities.follow_camera(self.data, self.object_body))
 
     def close(self) -> None:
         for world in self._worlds.values():
@@ -281,13 +281,13 @@ class GraspEnv(gym.Env):
     def measure(self, track: bool = False) -> task.StepState:
         """Everything the reward, observation, info and held rule need, computed once per
         step; ``track`` advances the point tracker (once per env step)."""
-        body = self._world.object_body
+        body = self.world.object_body
         position = self.data.xpos[body].copy()
         rotation = self.data.xmat[body].reshape(3, 3)
         affordance = self.tracker.true_points(position, rotation)
         tracked = self.tracker.update(affordance, self.np_random) if track else self.tracker.tracked
         hand = self.hand_points()
-        contacts = self._world.contacts()
+        contacts = self.world.contacts()
         com = self.data.xipos[body].copy()
         prior_distance = chamfer_distance(hand, affordance)
         if self._truth_local is None:
@@ -343,7 +343,7 @@ class GraspEnv(gym.Env):
 
     def _observe(self, state: task.StepState) -> dict[str, np.ndarray]:
         unit_targets = self.actions.unit(self._target)
-        return observe(self.config, self._world, state, unit_targets, self._K, self.np_random)
+        return observe(self.config, self.world, state, unit_targets, self._K, self.np_random)
 
 
 def _affordance_source(config: EnvConfig, predictor: AffordanceSource | None) -> AffordanceSource:

@@ -66,6 +66,8 @@ class World:
     geom_kind: np.ndarray
     """Per geom: THUMB, FINGER, HAND, OBJECT, TABLE or 0."""
     ego_camera: int
+    object_piece: np.ndarray
+    """Per geom: the index of the object's collision piece it is, or -1."""
     base_mass: float
     """The object's compiled mass (kg) and inertia, before any mass scaling."""
     base_inertia: np.ndarray
@@ -84,6 +86,25 @@ class World:
             finger=int(np.count_nonzero(pair == FINGER | OBJECT)),
             table=int(np.count_nonzero(pair == OBJECT | TABLE)),
         )
+
+    def hand_contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """The hand's contacts with the object now: the object's collision piece each one
+        touches (k,; indices into ``asset.pieces``) and its normal force (k,) in newtons."""
+        geoms = self.data.contact.geom
+        pair = self.geom_kind[geoms]
+        pair = pair[:, 0] | pair[:, 1]
+        mask = (pair & OBJECT).astype(bool) & (pair & HAND_ANY).astype(bool)
+        mask &= ~(pair & TABLE).astype(bool)
+        indices = np.flatnonzero(mask)
+        wrench = np.zeros(6)
+        forces = np.empty(len(indices))
+        for k, index in enumerate(indices):
+            mujoco.mj_contactForce(self.model, self.data, int(index), wrench)
+            forces[k] = abs(wrench[0])  # the normal component, in the contact frame
+        pieces = np.maximum(
+            self.object_piece[geoms[indices, 0]], self.object_piece[geoms[indices, 1]]
+        )
+        return pieces, forces
 
     def set_mass_scale(self, scale: float) -> None:
         """Scale the object's mass and inertia to ``scale`` x the compiled ones."""
@@ -195,8 +216,21 @@ def build_world(asset: ObjectAsset, config: EnvConfig) -> World:
         hand_point_sites=np.array([model.site(s).id for s in entities.HAND_POINT_SITES]),
         geom_kind=geom_kind,
         ego_camera=model.camera(entities.EGO_CAMERA).id,
+        object_piece=_piece_indices(model),
         base_mass=float(model.body_mass[object_body]),
         base_inertia=model.body_inertia[object_body].copy(),
+    )
+
+
+def _piece_indices(model: mujoco.MjModel) -> np.ndarray:
+    names = [model.geom(g).name for g in range(model.ngeom)]
+    return np.array(
+        [
+            int(n[len(entities.OBJECT_PIECE_GEOM) :])
+            if n.startswith(entities.OBJECT_PIECE_GEOM)
+            else -1
+            for n in names
+        ]
     )
 
 
