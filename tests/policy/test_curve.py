@@ -36,6 +36,14 @@ def test_curve_bins_episodes_by_env_steps(tmp_path):
     assert curve["seed"] == 3 and curve["training_sessions"][0]["command"] == "graff train --seed 3"
 
 
+def test_episodes_from_banked_start_states_stay_out_of_the_curve(tmp_path):
+    header = HEADER + ",start_step"
+    rows = ["100,0,mug,True,50,40,60.0,0.02,24", "150,1,mug,False,0,-4,0.0,0.10,-1"]
+    (tmp_path / "episodes.csv").write_text("\n".join([header, *rows]) + "\n")
+    (first,) = training_curve(tmp_path, bin_steps=200)["curve"]
+    assert first["episodes"] == 1 and first["success"] == 0
+
+
 def test_a_run_over_several_objects_gets_a_curve_per_object(tmp_path):
     rows = [
         "100,0,mug,False,0,-5,10.0,0.30",

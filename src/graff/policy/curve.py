@@ -45,15 +45,17 @@ def drop_redone_episodes(rows: Iterable[dict[str, str]]) -> list[dict[str, str]]
 
 
 def training_curve(run: str | Path, bin_steps: int = 100_000) -> dict[str, Any]:
-    """Per ``bin_steps`` of env steps: episodes, success, held steps; checkpoint times, and
-    the run's seed and training sessions (each session's command and steps)."""
+    """Per ``bin_steps`` of env steps: episodes, success, held steps (of the episodes from
+    the task's standard start; those from banked start states are left out); checkpoint
+    times, and the run's seed and training sessions (each session's command and steps)."""
     if bin_steps < 1:
         raise ValueError(f"bin_steps must be a positive integer, got {bin_steps}")
     run = Path(run)
     path = run / "episodes.csv"
     if not path.is_file():
         raise FileNotFoundError(f"{run}: no episodes.csv (not a training run?)")
-    rows = episode_rows(path)
+    # Episodes from a banked start state (start_step >= 0) are not the task's episodes.
+    rows = [row for row in episode_rows(path) if row.get("start_step") in (None, "", "-1")]
     bins: dict[int, list[dict[str, str]]] = {}
     for row in rows:
         bins.setdefault(int(row["timesteps"]) // bin_steps, []).append(row)

@@ -63,6 +63,7 @@ EPISODE_FIELDS = (
     "final_affordance_distance",
     "length",
     "unstable",
+    "start_step",
 )
 
 
@@ -72,7 +73,7 @@ class EpisodeStats(gym.Wrapper):
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        self._log = EpisodeLog(yaw=float(info["yaw"]))
+        self._log = EpisodeLog(yaw=float(info["yaw"]), start_step=int(info["start_step"]))
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:

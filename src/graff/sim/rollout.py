@@ -27,6 +27,8 @@ class EpisodeLog:
     """The steps of one episode: held flags, return, reward-term sums, last info."""
 
     yaw: float = float("nan")
+    start_step: int = -1
+    """The step of the banked state the episode started from (-1: the standard start)."""
     held: list[bool] = field(default_factory=list)
     return_: float = 0.0
     terms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(REWARD_FIELDS, 0.0))
@@ -65,6 +67,7 @@ class EpisodeLog:
             "final_affordance_distance": self.info.get("affordance_distance", float("nan")),
             "length": self.length,
             "unstable": self.unstable,
+            "start_step": self.start_step,
         }
 
 
@@ -99,6 +102,7 @@ def rollout(
     if reset:
         obs, info = env.reset(seed=seed, options=None if yaw is None else {"yaw": float(yaw)})
         log.yaw = float(info.get("yaw", float("nan")))
+        log.start_step = int(info.get("start_step", -1))
         policy.reset()
     if on_step is not None:
         on_step(log)
