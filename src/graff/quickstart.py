@@ -10,16 +10,22 @@ Stages (each resumable: a finished stage leaves ``stages/<name>.json`` and is sk
 6. ``shipped``           the policies shipped in ``policies/``: evaluated, one video each
 7. ``report``            figures, tables and episode videos in ``report/report.md``
 
-The default preset (``cpu``) is sized for a 2-core CPU (each stage prints its estimate);
-``--preset paper`` runs the paper's configuration through the same code path (meant for a
-GPU machine).
+The default preset (``cpu``) is sized for a 2-core CPU. Before the first stage it runs, the
+quickstart calibrates: it times a few units of each stage's work on this machine (a Stage I
+training batch at the chosen precision, two rendered samples, a short PPO run, evaluation
+episodes, a short video; :func:`calibrate`) and prints each stage's estimate from those
+costs; ``stages/<name>.json`` keeps the estimate beside the time the stage took, and the
+report tabulates both. ``--preset paper`` runs the paper's configuration through the same
+code path (meant for a GPU machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -41,18 +47,32 @@ ALL_NOVEL = tuple(name for name, spec in CATEGORIES.items() if spec.split == "no
 
 @dataclass(frozen=True)
 class QuickstartConfig:
-    """Sizes of every stage (see :data:`PRESETS`)."""
+    """Sizes of every stage (see :data:`PRESETS`).
+
+    The ``cpu`` sizes are the same on every machine (never picked from its speed), so the
+    results do not depend on the CPU. They are chosen so that the whole quickstart fits 15
+    minutes on a 2-core CPU that trains Stage I in float32 (no native bfloat16), the slowest
+    case, with room to spare: Stage I's brief training is what was shrunk to fit (three
+    epochs over 50 views of each seen category, rather than more epochs over fewer views,
+    which scored no better for the same training time: ``results/quickstart_stage1_sizes``);
+    the brief policies and the shipped policies' evaluation keep their sizes.
+    """
 
     affordance_objects: tuple[str, ...] = ("seen",)
     """Stage I training categories (``seen``: the 16 seen built-in categories); Stage I is
     tested on their held-out instances and on ``novel_objects``."""
     affordance_per_object: int = 50
+    """Rendered views per category (split 80:10:10 into train, val and test)."""
     affordance_instances: int = 1
     affordance_split: str = "sample"
     """``sample``: new views of the training objects (the paper's ContactDB protocol; fast);
     ``instance``: held-out instances of each category (harder, needs ~10 instances)."""
     affordance_preset: str = "cpu"
-    affordance_epochs: int | None = 12
+    affordance_epochs: int | None = 3
+    """Stage I epochs (None: the preset's), with the preset's cosine decay over them."""
+    affordance_precision: str = "auto"
+    """Stage I training precision (``auto``: bf16 where the CPU runs it natively, else fp32;
+    resolved once, when the quickstart starts)."""
     methods: tuple[str, ...] = ("graff", "com", "none", "expert")
     """Trained methods, plus the scripted expert as a reference (evaluated, not trained)."""
     policy_objects: tuple[str, ...] = SEEN
@@ -87,27 +107,64 @@ PRESETS: dict[str, QuickstartConfig] = {
 }
 
 
-SECONDS_PER = {
-    "instance": 1.0,  # build one object instance's scene and renderer
-    "image": 0.03,  # render and write one (image, mask, depth) sample
-    "image_epoch": 0.07,  # one training image through the FPN, one epoch
-    "policy_step": 1 / 450,  # one PPO env step, learning included (16 envs, 2 workers)
-    "episode": 0.6,  # one evaluation episode with its stability test
-    "video": 6.0,  # record one episode video
+COSTS: dict[str, str] = {
+    "worker": "start the render worker processes (their imports)",
+    "instance": "build one object instance's scene and renderer",
+    "image": "render and write one (image, mask, depth) sample",
+    "fpn_train": "one image through a Stage I training step, at the run's precision",
+    "fpn_predict": "one image through the Stage I FPN in evaluation",
+    "ppo_start": "start a PPO run on one object: worker processes, envs, learner",
+    "ppo_step": "one PPO env step, learning included",
+    "policy_load": "load a trained policy",
+    "env": "make one evaluation env",
+    "episode": "one evaluation episode of a trained policy (random actions if none is shipped)",
+    "expert_episode": "one evaluation episode of the scripted expert, stability test included",
+    "frame": "render and encode one video frame",
+    "panel": "draw one example (image, truth, prediction) of the Stage I figure",
+    "plot": "draw and save one chart of the report",
 }
-"""Costs behind the time estimates, per unit of work on a quiet 2-core CPU."""
-N_SEEN = sum(spec.split == "seen" for spec in CATEGORIES.values())
+"""The unit costs (seconds) the stage estimates are made of, measured by :func:`calibrate`."""
+
+REFERENCE_COSTS: dict[str, float] = {
+    "worker": 2.0,
+    "instance": 1.3,
+    "image": 0.055,
+    "fpn_train": 0.18,
+    "fpn_predict": 0.045,
+    "ppo_start": 8.0,
+    "ppo_step": 0.0012,
+    "policy_load": 0.05,
+    "env": 0.45,
+    "episode": 0.2,
+    "expert_episode": 2.0,
+    "frame": 0.06,
+    "panel": 0.12,
+    "plot": 0.1,
+}
+"""Fallback unit costs, for ``--no-calibrate`` (a dry run that measures nothing): nominal
+costs of a quiet 2-core CPU without native bfloat16, whose estimates match the stage times
+of a whole quickstart there (``results/quickstart_calibration.json``)."""
+REPORT_VIDEOS = 2
+"""Episode videos per method in the report (:func:`graff.experiment.report.record_videos`)."""
+REPORT_PLOTS = 2
+"""Charts of the report: success bars (one condition) and training curves."""
+VIDEO_STEPS = 200
+"""Steps of an episode (``graff/Grasp-v0``'s time limit)."""
+VIDEO_FRAMES = VIDEO_STEPS // 2 + 1
+"""Frames of one episode's video: the first, then every second step's."""
 
 
 @dataclass(frozen=True)
 class Stage:
-    """One step of the pipeline."""
+    """One step of the pipeline: its work, its settings, its estimate from unit costs."""
 
     name: str
     description: str
     run: Callable[[QuickstartConfig, Path], dict[str, Any]]
     settings: Callable[[QuickstartConfig], dict[str, Any]] = field(default=lambda c: {})
-    estimate_s: Callable[[QuickstartConfig], float] = field(default=lambda c: 0.0)
+    estimate_s: Callable[[QuickstartConfig, dict[str, float]], float] = field(
+        default=lambda c, costs: 0.0
+    )
 
 
 # ----------------------------------------------------------------- Stage I
@@ -142,17 +199,28 @@ def _affordance_data(config: QuickstartConfig, out: Path) -> dict[str, Any]:
 
 
 def _affordance_train(config: QuickstartConfig, out: Path) -> dict[str, Any]:
-    from graff.affordance.config import preset
     from graff.affordance.train import train
 
-    settings = preset(config.affordance_preset, seed=config.seed, epochs=config.affordance_epochs)
     run = out / "affordance" / "model"
-    summary = train(out / "affordance" / "data" / "seen", run, settings, resume=True)
+    summary = train(out / "affordance" / "data" / "seen", run, _stage1(config), resume=True)
     return {
         "checkpoint": str(run / "best.pt"),
         "best_val_iou": summary["best_val_iou"],
         "train_time_s": summary["train_time_s"],
+        "precision": summary["precision"],
     }
+
+
+def _stage1(config: QuickstartConfig):
+    """The Stage I training config of the quickstart."""
+    from graff.affordance.config import preset
+
+    return preset(
+        config.affordance_preset,
+        seed=config.seed,
+        epochs=config.affordance_epochs,
+        precision=config.affordance_precision,
+    )
 
 
 def _affordance_eval(config: QuickstartConfig, out: Path) -> dict[str, Any]:
@@ -310,9 +378,128 @@ def _report(config: QuickstartConfig, out: Path) -> dict[str, Any]:
         "![predictions beside ground truth](affordance_predictions.png)",
         "",
         *_shipped_section(out),
+        "## Time taken",
+        "",
+        "Each stage's estimate (from the unit costs calibrated on this machine before the "
+        "first stage ran: `calibration.json`) beside the time it took:",
+        "",
+        *timing_table(out),
+        "",
     ]
     report = write_report(out / "stage2", extra_sections=stage1, folder=out / "report")
     return {"report": str(report)}
+
+
+# --------------------------------------------------------------- estimates
+def _render_counts(config: QuickstartConfig) -> dict[str, dict[str, int]]:
+    """Dataset name -> scenes built and samples per split, as ``affordance-data`` renders."""
+    from graff.affordance.dataset import plan_counts
+
+    return {
+        name: plan_counts(
+            objects, config.affordance_per_object, config.affordance_instances, split, config.seed
+        )
+        for name, (objects, split) in _affordance_sets(config).items()
+    }
+
+
+def _data_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """Each dataset: its worker pool's start, then its scenes and samples shared by the
+    workers (as many at once as there are cores)."""
+    total = 0.0
+    for counts in _render_counts(config).values():
+        images = counts["train"] + counts["val"] + counts["test"]
+        processes = min(config.workers, counts["instances"])
+        parallel = max(1, min(processes, os.cpu_count() or 1))
+        work = counts["instances"] * costs["instance"] + images * costs["image"]
+        total += (costs["worker"] if processes > 1 else 0.0) + work / parallel
+    return total
+
+
+def _train_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """Each epoch: a training step over the train split, a prediction over the val split."""
+    seen = _render_counts(config)["seen"]
+    per_epoch = seen["train"] * costs["fpn_train"] + seen["val"] * costs["fpn_predict"]
+    return _stage1(config).epochs * per_epoch
+
+
+def _eval_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """A prediction over the test split of each dataset; a figure of one example of each
+    object (:func:`graff.affordance.evaluate.pick_examples`)."""
+    images = sum(counts["test"] for counts in _render_counts(config).values())
+    objects = sum(len(objects) for objects, _ in _affordance_sets(config).values())
+    return images * costs["fpn_predict"] + objects * costs["panel"]
+
+
+def _policies_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """Each trained method: a PPO run's start (each env of a worker, and the check env in
+    this process, builds every training object's scene: one more env per object beyond the
+    first, as calibrated), then its env steps with learning."""
+    ppo = _ppo_config(config).ppo
+    envs_per_worker = -(-ppo.n_envs // ppo.workers)
+    more_objects = (len(config.policy_objects) - 1) * (envs_per_worker + 1) * costs["env"]
+    start = costs["ppo_start"] + more_objects
+    return len(_trained(config)) * (start + config.policy_steps * costs["ppo_step"])
+
+
+def _ppo_config(config: QuickstartConfig, objects: Sequence[str] | None = None):
+    """The PPO training config of the quickstart's policies (on ``objects``: all)."""
+    from graff.policy.config import TrainConfig
+
+    return TrainConfig.from_preset(
+        config.policy_preset,
+        objects=tuple(config.policy_objects if objects is None else objects),
+        obs=config.policy_obs,
+    )
+
+
+def _episode_cost(method: str, costs: dict[str, float]) -> float:
+    """One evaluation episode of ``method``: the expert's, or a trained policy's."""
+    from graff.experiment.grid import METHODS
+
+    return costs["expert_episode"] if METHODS[method] is None else costs["episode"]
+
+
+def _setup_cost(method: str, costs: dict[str, float]) -> float:
+    """Before ``method``'s episodes on an object: an env, and a trained policy loaded."""
+    from graff.experiment.grid import METHODS
+
+    return costs["env"] + (0.0 if METHODS[method] is None else costs["policy_load"])
+
+
+def _evaluate_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """Each method on each object: an env (and its policy), then its evaluation episodes."""
+    objects = len(config.policy_objects) + len(config.novel_objects)
+    return sum(
+        objects * (_setup_cost(m, costs) + config.eval_episodes * _episode_cost(m, costs))
+        for m in config.methods
+    )
+
+
+def _video_cost(episode: float, costs: dict[str, float]) -> float:
+    """One episode video: the episode (``episode`` seconds) and its frames."""
+    return episode + VIDEO_FRAMES * costs["frame"]
+
+
+def _shipped_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """Each shipped policy: loaded, its evaluation episodes and one video, an env for each."""
+    episode = costs["episode"]
+    per_policy = (
+        costs["policy_load"]
+        + 2 * costs["env"]
+        + config.shipped_episodes * episode
+        + _video_cost(episode, costs)
+    )
+    return len(shipped_policies(config.shipped_policies)) * per_policy
+
+
+def _report_estimate(config: QuickstartConfig, costs: dict[str, float]) -> float:
+    """The report's charts (success bars, training curves); for each method an env (and
+    its policy) and its episode videos."""
+    return REPORT_PLOTS * costs["plot"] + sum(
+        _setup_cost(m, costs) + REPORT_VIDEOS * _video_cost(_episode_cost(m, costs), costs)
+        for m in config.methods
+    )
 
 
 STAGES: tuple[Stage, ...] = (
@@ -326,30 +513,25 @@ STAGES: tuple[Stage, ...] = (
             "instances": c.affordance_instances,
             "split": c.affordance_split,
         },
-        lambda c: (
-            (N_SEEN * c.affordance_instances + len(c.novel_objects)) * SECONDS_PER["instance"]
-            + (N_SEEN + len(c.novel_objects)) * c.affordance_per_object * SECONDS_PER["image"]
-        ),
+        _data_estimate,
     ),
     Stage(
         "affordance-train",
         "train the FPN affordance model (Dice loss)",
         _affordance_train,
-        lambda c: {"preset": c.affordance_preset, "epochs": c.affordance_epochs},
-        lambda c: (
-            0.8
-            * N_SEEN
-            * c.affordance_per_object
-            * (c.affordance_epochs or 20)
-            * SECONDS_PER["image_epoch"]
-        ),
+        lambda c: {
+            "preset": c.affordance_preset,
+            "epochs": c.affordance_epochs,
+            "precision": c.affordance_precision,
+        },
+        _train_estimate,
     ),
     Stage(
         "affordance-eval",
         "test IoU on seen and novel categories",
         _affordance_eval,
         lambda c: {"split": "test"},
-        lambda c: 20.0,
+        _eval_estimate,
     ),
     Stage(
         "policies",
@@ -362,49 +544,242 @@ STAGES: tuple[Stage, ...] = (
             "preset": c.policy_preset,
             "obs": c.policy_obs,
         },
-        lambda c: len(_trained(c)) * c.policy_steps * SECONDS_PER["policy_step"],
+        _policies_estimate,
     ),
     Stage(
         "evaluate",
         "success, stability, functionality on seen and novel objects",
         _evaluate,
         lambda c: {"episodes": c.eval_episodes, "novel": c.novel_objects},
-        lambda c: (
-            len(c.methods)
-            * (len(c.policy_objects) + len(c.novel_objects))
-            * c.eval_episodes
-            * SECONDS_PER["episode"]
-        ),
+        _evaluate_estimate,
     ),
     Stage(
         "shipped",
         "evaluate the policies shipped in policies/, one video each",
         _shipped,
         lambda c: {"folder": c.shipped_policies, "episodes": c.shipped_episodes},
-        lambda c: (
-            len(shipped_policies(c.shipped_policies))
-            * (c.shipped_episodes * SECONDS_PER["episode"] + SECONDS_PER["video"])
-        ),
+        _shipped_estimate,
     ),
     Stage(
         "report",
         "figures, tables and episode videos",
         _report,
         lambda c: {},
-        lambda c: 2 * len(c.methods) * SECONDS_PER["video"],
+        _report_estimate,
     ),
 )
 
 
+# ------------------------------------------------------------- calibration
+def calibrate(config: QuickstartConfig) -> dict[str, float]:
+    """Measure every unit cost of :data:`COSTS` on this machine, with ``config``'s models
+    and settings (``config.affordance_precision`` resolved); seconds each."""
+    import graff.affordance.model  # noqa: F401  (torchvision before any EGL context)
+
+    costs: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="graff-calibrate-") as scratch:
+        for measure in (_time_fpn, _time_rendering, _time_ppo, _time_episodes, _time_figures):
+            costs.update(measure(config, Path(scratch)))
+    missing = set(COSTS) - set(costs)
+    if missing:
+        raise RuntimeError(f"calibration measured no {', '.join(sorted(missing))}")
+    return costs
+
+
+def _time_fpn(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
+    """A Stage I training batch and a prediction batch, each after a warm-up one."""
+    from graff.affordance.train import time_steps
+
+    seconds = time_steps(_stage1(config), steps=1, warmup=1)
+    return {"fpn_train": seconds["train"], "fpn_predict": seconds["predict"]}
+
+
+def _time_rendering(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
+    """Rendering as ``affordance-data`` does it: a pool of its workers, each building a scene
+    and rendering two samples at the Stage I size, side by side."""
+    from graff.affordance.dataset import RenderConfig, time_rendering
+
+    size = _stage1(config).model.image_size
+    names = [config.policy_objects[0]] * max(1, min(config.workers, os.cpu_count() or 1))
+    return time_rendering(
+        names, scratch / "render", 2, RenderConfig(image_size=size), workers=len(names)
+    )
+
+
+def _time_ppo(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
+    """A short PPO run of the policy preset on the first training object (its envs and
+    workers, rollouts cut short and its minibatch size kept): the start, then env steps with
+    learning after a warm-up rollout; then the learned policy saved and loaded."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+
+    from graff.policy.train import make_vec_env, normalize_observations, ppo_kwargs
+
+    full = _ppo_config(config, config.policy_objects[:1])
+    n_steps = 32
+    minibatches = max(1, round(n_steps * full.ppo.n_minibatches / full.ppo.n_steps))
+    short = full.with_ppo(n_steps=n_steps, n_minibatches=minibatches)
+    rollout = short.ppo.n_envs * n_steps
+    start = time.perf_counter()
+    torch.set_num_threads(short.ppo.torch_threads)
+    venv = normalize_observations(make_vec_env(short), short)
+    try:
+        model = PPO("MultiInputPolicy", venv, **ppo_kwargs(short, run=None))
+        model.set_logger(Logger(folder=None, output_formats=[]))
+        started = time.perf_counter()
+        model.learn(rollout)  # warm-up
+        learned = time.perf_counter()
+        model.learn(rollout, reset_num_timesteps=False)
+        step = (time.perf_counter() - learned) / rollout
+        model.save(scratch / "policy.zip")
+        loading = time.perf_counter()
+        PPO.load(scratch / "policy.zip", device="cpu")
+        load = time.perf_counter() - loading
+    finally:
+        venv.close()
+    return {"ppo_start": started - start, "ppo_step": step, "policy_load": load}
+
+
+def _time_episodes(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
+    """Evaluations on the first training object: of a trained policy (the first shipped
+    one; random actions where none is shipped) over one and over three episodes (their
+    difference: two episodes; the rest: the env), of the scripted expert over one; then a
+    short video."""
+    import gymnasium as gym
+
+    from graff.evaluation.protocol import EvalConfig, evaluate
+    from graff.experiment.policies import policy_factory
+    from graff.sim.video import record_episode
+
+    name = config.policy_objects[0]
+    shipped = shipped_policies(config.shipped_policies)
+    trained = str(shipped[0]) if shipped else "random"
+
+    def seconds(policy: str, episodes: int) -> float:
+        make_policy, options = policy_factory(policy)
+        options = {"obs": config.policy_obs, **{k: v for k, v in options.items() if k != "object"}}
+        start = time.perf_counter()
+        evaluate(make_policy, [name], options, EvalConfig(episodes=episodes, seed=config.seed),
+                 progress=False)  # fmt: skip
+        return time.perf_counter() - start
+
+    one, three = seconds(trained, 1), seconds(trained, 3)
+    episode = max(three - one, 0.0) / 2
+    env_s = max(one - episode, 0.0)
+    expert = max(seconds("expert", 1) - env_s, 0.0)
+    steps = 20
+    env = gym.make("graff/Grasp-v0", object=name, render_mode="rgb_array",
+                   max_episode_steps=steps, obs=config.policy_obs)  # fmt: skip
+    make_policy, _ = policy_factory("random")
+    start = time.perf_counter()
+    record_episode(env, make_policy(env), [scratch / "video.mp4", scratch / "video.gif"])
+    video_s = time.perf_counter() - start
+    env.close()
+    frame = max(video_s - episode * steps / VIDEO_STEPS, 0.0) / (steps // 2 + 1)
+    return {"env": env_s, "episode": episode, "expert_episode": expert, "frame": frame}
+
+
+def _time_figures(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
+    """The Stage I figure with a few examples, and one bar chart, each saved as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from graff.affordance.evaluate import save_figure
+    from graff.affordance.storage import SplitData
+    from graff.io import save_png
+
+    size, examples = _stage1(config).model.image_size, 4
+    rng = np.random.default_rng(config.seed)
+    masks = rng.random((examples, size, size)) > 0.5
+    records = [{"object": f"o{k}", "instance": f"o{k}", "object_split": "seen"}
+               for k in range(examples)]  # fmt: skip
+    data = SplitData(rng.integers(0, 256, (examples, size, size, 3), np.uint8), masks, records)
+    start = time.perf_counter()
+    save_figure(scratch / "figure.png", [(data, masks, list(range(examples)))], columns=4)
+    panel = (time.perf_counter() - start) / examples
+    start = time.perf_counter()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.bar(np.arange(12), rng.random(12), yerr=0.1 * rng.random(12))
+    ax.set_title("calibration")
+    fig.tight_layout()
+    save_png(fig, scratch / "plot.png")
+    return {"panel": panel, "plot": time.perf_counter() - start}
+
+
+def estimates(
+    config: QuickstartConfig, costs: dict[str, float], stages: Sequence[Stage] = STAGES
+) -> dict[str, float]:
+    """Stage name -> estimated seconds, from unit costs (:data:`COSTS`)."""
+    return {stage.name: stage.estimate_s(config, costs) for stage in stages}
+
+
+def timing_table(out: Path, stages: Sequence[Stage] = STAGES) -> list[str]:
+    """Markdown lines: the calibration's time, then each stage's estimate beside the time it
+    took (from its marker; a stage not finished shows its estimate alone)."""
+    path = out / "calibration.json"
+    calibration = read_json(path) if path.is_file() else {}
+    lines = ["| stage | estimate | took |", "|---|---|---|"]
+    if calibration:
+        lines.append(f"| calibration | — | {_minutes(calibration['seconds'])} |")
+    for stage in stages:
+        marker = out / "stages" / f"{stage.name}.json"
+        row = read_json(marker) if marker.is_file() else {}
+        estimate = row.get("estimate_s", calibration.get("estimates", {}).get(stage.name))
+        took = row.get("seconds")
+        if estimate is None and took is None:
+            continue
+        cells = ["—" if value is None else _minutes(value) for value in (estimate, took)]
+        lines.append(f"| {stage.name} | {cells[0]} | {cells[1]} |")
+    return lines
+
+
 # --------------------------------------------------------------------- run
-def run(config: QuickstartConfig, out: Path, dry_run: bool = False) -> list[dict[str, Any]]:
-    """Run (or list, with ``dry_run``) every stage not yet finished."""
+def run(
+    config: QuickstartConfig,
+    out: Path,
+    dry_run: bool = False,
+    measure: bool = True,
+    stages: Sequence[Stage] = STAGES,
+) -> list[dict[str, Any]]:
+    """Run (or list, with ``dry_run``) every stage not yet finished.
+
+    The Stage I precision is resolved first (if it is ``auto``: :func:`resolve`); then,
+    unless every stage is done, the unit costs are measured (:func:`calibrate`; with
+    ``measure=False``, :data:`REFERENCE_COSTS`) and each stage's estimate printed. A
+    finished stage's marker ``stages/<name>.json`` holds its estimate, the seconds it took
+    and the costs the estimate came from.
+    """
+    if config.affordance_precision == "auto":
+        config = resolve(config)
+    pending = [s for s in stages if not (out / "stages" / f"{s.name}.json").is_file()]
+    costs, source = dict(REFERENCE_COSTS), "reference"
+    if pending and measure:
+        print("calibrating: timing each stage's unit costs on this machine", flush=True)
+        start = time.perf_counter()
+        costs, source = calibrate(config), "measured"
+        seconds = time.perf_counter() - start
+        print(
+            f"      calibrated in {_minutes(seconds)}: a Stage I training step "
+            f"{1000 * costs['fpn_train']:.0f} ms per image ({config.affordance_precision}), "
+            f"a PPO step {1000 * costs['ppo_step']:.1f} ms, an episode {costs['episode']:.1f} s",
+            flush=True,
+        )
+        if not dry_run:
+            write_json(out / "calibration.json", {
+                "seconds": seconds, "precision": config.affordance_precision,
+                "cpu_count": os.cpu_count(),
+                "costs": costs, "estimates": estimates(config, costs, stages),
+            })  # fmt: skip
+    elif pending:
+        print("estimates from reference costs (no calibration)", flush=True)
     rows = []
-    total = len(STAGES)
-    for index, stage in enumerate(STAGES, start=1):
+    for index, stage in enumerate(stages, start=1):
         marker = out / "stages" / f"{stage.name}.json"
         done = marker.is_file()
-        estimate = stage.estimate_s(config)
+        estimate = stage.estimate_s(config, costs)
         row = {
             "stage": stage.name,
             "description": stage.description,
@@ -414,7 +789,7 @@ def run(config: QuickstartConfig, out: Path, dry_run: bool = False) -> list[dict
         }
         rows.append(row)
         status = "done, skipped" if done else f"about {_minutes(estimate)}"
-        print(f"[{index}/{total}] {stage.name}: {stage.description} ({status})", flush=True)
+        print(f"[{index}/{len(stages)}] {stage.name}: {stage.description} ({status})", flush=True)
         if dry_run or done:
             continue
         start = time.perf_counter()
@@ -425,12 +800,23 @@ def run(config: QuickstartConfig, out: Path, dry_run: bool = False) -> list[dict
             {
                 "stage": stage.name,
                 "seconds": elapsed,
+                "estimate_s": estimate,
+                "costs": {"source": source, **costs},
                 "outputs": outputs,
                 "settings": stage.settings(config),
             },
         )
-        print(f"      finished in {_minutes(elapsed)}", flush=True)
+        print(f"      finished in {_minutes(elapsed)} (estimate {_minutes(estimate)})", flush=True)
     return rows
+
+
+def resolve(config: QuickstartConfig) -> QuickstartConfig:
+    """``config`` with its Stage I precision resolved on this machine; prints the choice."""
+    from graff.affordance.train import describe_precision, resolve_precision
+
+    resolved = resolve_precision(config.affordance_precision)
+    print(describe_precision(config.affordance_precision, resolved), flush=True)
+    return replace(config, affordance_precision=resolved)
 
 
 def _minutes(seconds: float) -> str:
@@ -438,6 +824,8 @@ def _minutes(seconds: float) -> str:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from graff.affordance.config import PRECISIONS
+
     parser = subparsers.add_parser(
         "quickstart",
         help="the whole pipeline on the built-in objects: Stage I, PPO policies, report",
@@ -446,17 +834,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--preset", choices=tuple(PRESETS), default="cpu")
     parser.add_argument("--out", type=Path, default=Path("runs/quickstart"))
-    parser.add_argument("--dry-run", action="store_true", help="list the stages and settings")
+    parser.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the stages, their settings and estimates (after the calibration)",
+    )
+    parser.add_argument(
+        "--no-calibrate",
+        action="store_true",
+        help="estimate from reference unit costs instead of timing this machine (instant)",
+    )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=None,
+        help="Stage I training precision (default: the preset's, auto: bf16 where the CPU "
+        "runs it natively, else fp32)",
+    )
     parser.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
     config = replace(PRESETS[args.preset], seed=args.seed)
+    if args.precision is not None:
+        config = replace(config, affordance_precision=args.precision)
+    config = resolve(config)
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.dry_run:
         write_json(args.out / "quickstart.json", {"preset": args.preset, "config": asdict(config)})
-    rows = run(config, args.out, dry_run=args.dry_run)
+    rows = run(config, args.out, dry_run=args.dry_run, measure=not args.no_calibrate)
     if args.dry_run:
         for row in rows:
             print(f"    {row['stage']}: {row['settings']}")

@@ -17,7 +17,9 @@ from graff.affordance.dataset import (
     load_depth,
     load_manifest,
     load_split,
+    plan_counts,
     sample_rng,
+    time_rendering,
 )
 from graff.affordance.files import read_image
 from graff.objects.builtin import CATEGORIES
@@ -209,3 +211,17 @@ def test_unfinished_render_is_a_clear_error(tiny_data, tmp_path):
     interrupt(copy)
     with pytest.raises(ValueError, match="did not finish"):
         load_split(copy, "train")
+
+
+def test_plan_counts_match_what_is_rendered(tiny_data, tiny_objects):
+    manifest = json.loads((tiny_data / "manifest.json").read_text())
+    counts = plan_counts(tiny_objects, 4, 1, "sample", seed=3)
+    assert {split: counts[split] for split in ("train", "val", "test")} == manifest["counts"]
+    assert counts["instances"] == len(tiny_objects)
+
+
+def test_time_rendering_times_a_scene_and_its_samples(tmp_path):
+    timings = time_rendering(["mug"], tmp_path, samples=2, config=TINY_RENDER)
+    assert set(timings) == {"worker", "instance", "image"}
+    assert timings["instance"] > 0 and timings["image"] > 0 and timings["worker"] >= 0
+    assert len(list((tmp_path / "job0" / "images").glob("*.png"))) == 3  # warm-up and two

@@ -22,9 +22,10 @@ import multiprocessing
 import re
 import time
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from tqdm import tqdm
@@ -54,6 +55,8 @@ from graff.objects.registry import resolve_object
 logger = logging.getLogger(__name__)
 
 SPLIT_RULES = ("instance", "sample", "test")
+_A = TypeVar("_A")
+_R = TypeVar("_R")
 
 
 @dataclass(frozen=True)
@@ -276,7 +279,7 @@ def _is_done(out: Path, sample_id: str) -> bool:
     return all((out / sub / f"{sample_id}{ext}").is_file() for sub, ext in SAMPLE_FILES)
 
 
-def _map(fn, args: list, workers: int) -> Iterator[int]:
+def _map(fn: Callable[[_A], _R], args: list[_A], workers: int) -> Iterator[_R]:
     """``fn`` over ``args`` in ``workers`` spawned processes (in this one when workers <= 1)."""
     if workers <= 1 or len(args) <= 1:
         yield from map(fn, args)
@@ -295,36 +298,105 @@ def _render_job(args: tuple[_Job, Path, int, RenderConfig, str | Path | None]) -
     asset = resolve_object(job.instance.name, contactdb_root=contactdb_root)
     scene = SceneRenderer(asset, config)
     try:
-        for sample_id, index, split in missing:
-            view, params = scene.render(sample_rng(seed, job.instance.object, index))
-            mask = scene.affordance_mask(view)
-            record = {
-                "id": sample_id,
-                "object": job.instance.object,
-                "instance": job.instance.name,
-                "category": asset.category,
-                "object_split": asset.split,
-                "split": split,
-                "index": index,
-                "image": f"images/{sample_id}.png",
-                "mask": f"masks/{sample_id}.png",
-                "depth": f"depth/{sample_id}.png",
-                "affordance_pixels": int(mask.sum()),
-                "object_pixels": int(scene.object_mask(view).sum()),
-                **params,
-            }
-            write_png(out / record["image"], view.rgb)
-            write_png(out / record["mask"], mask.astype(np.uint8) * 255)
-            write_png(out / record["depth"], encode_depth(view.depth))
-            write_json(out / "meta" / f"{sample_id}.json", record)
+        for sample in missing:
+            _write_sample(scene, job.instance, out, seed, sample)
     finally:
         scene.close()
     return len(job.samples)
 
 
+def _write_sample(
+    scene: SceneRenderer, instance: Instance, out: Path, seed: int, sample: tuple[str, int, str]
+) -> None:
+    """Render one sample of ``instance`` and write its image, mask, depth and record."""
+    sample_id, index, split = sample
+    view, params = scene.render(sample_rng(seed, instance.object, index))
+    mask = scene.affordance_mask(view)
+    record = {
+        "id": sample_id,
+        "object": instance.object,
+        "instance": instance.name,
+        "category": scene.asset.category,
+        "object_split": scene.asset.split,
+        "split": split,
+        "index": index,
+        "image": f"images/{sample_id}.png",
+        "mask": f"masks/{sample_id}.png",
+        "depth": f"depth/{sample_id}.png",
+        "affordance_pixels": int(mask.sum()),
+        "object_pixels": int(scene.object_mask(view).sum()),
+        **params,
+    }
+    write_png(out / record["image"], view.rgb)
+    write_png(out / record["mask"], mask.astype(np.uint8) * 255)
+    write_png(out / record["depth"], encode_depth(view.depth))
+    write_json(out / "meta" / f"{sample_id}.json", record)
+
+
+def plan_counts(
+    objects: Sequence[str], n_per_object: int, instances: int, split: str, seed: int = 0
+) -> dict[str, int]:
+    """What :func:`render_dataset` would render, without rendering: the number of
+    ``instances`` (scenes built) and of samples in each split."""
+    jobs = _plan(objects, n_per_object, instances, split, seed)
+    splits = [s for job in jobs for _, _, s in job.samples]
+    return {"instances": len(jobs), **{name: splits.count(name) for name in SPLITS}}
+
+
+def time_rendering(
+    names: Sequence[str],
+    out_dir: str | Path,
+    samples: int = 2,
+    config: RenderConfig | None = None,
+    workers: int = 1,
+) -> dict[str, float]:
+    """Time rendering as :func:`render_dataset` does it: one job per object of ``names``
+    (a scene built, ``samples`` samples rendered and written into ``out_dir``, after a
+    warm-up scene and sample), run by ``workers`` processes at once. Returns seconds:
+    ``instance`` (a scene) and ``image`` (a sample), each a mean over the jobs while they ran
+    side by side, and ``worker``: the wall time beyond the slowest timed job (starting the
+    worker processes and their warm-up)."""
+    if not names or samples < 1:
+        raise ValueError("time_rendering needs at least one object and one sample")
+    out = Path(out_dir)
+    args = [
+        (name, out / f"job{k}", samples, config or RenderConfig()) for k, name in enumerate(names)
+    ]
+    started = time.perf_counter()
+    timings = list(_map(_time_job, args, workers))
+    wall = time.perf_counter() - started
+    slowest = max(instance + samples * image for instance, image in timings)
+    return {
+        "worker": max(wall - slowest, 0.0),
+        "instance": float(np.mean([instance for instance, _ in timings])),
+        "image": float(np.mean([image for _, image in timings])),
+    }
+
+
+def _time_job(args: tuple[str, Path, int, RenderConfig]) -> tuple[float, float]:
+    """Seconds to build one object's scene, and per sample rendered and written, after a
+    warm-up scene and sample (a worker's first scene pays its one-off costs)."""
+    name, out, samples, config = args
+    for sub in ("images", "masks", "depth", "meta"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    instance = Instance(name, name, None)
+    timings = []
+    for first, count in ((0, 1), (1, samples)):  # warm-up, then timed
+        started = time.perf_counter()
+        scene = SceneRenderer(resolve_object(name), config)
+        built = time.perf_counter()
+        try:
+            for k in range(first, first + count):
+                _write_sample(scene, instance, out, 0, (f"{_slug(name)}_{k:05d}", k, "test"))
+        finally:
+            scene.close()
+        timings.append((built - started, (time.perf_counter() - built) / count))
+    return timings[-1]
+
+
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "OBJECT_GROUPS", "SPLITS", "SPLIT_RULES", "Instance",
     "RenderConfig", "SceneRenderer", "SplitData", "decode_depth", "encode_depth",
-    "expand_objects", "load_depth", "load_manifest", "load_split", "render_dataset",
-    "sample_rng",
+    "expand_objects", "load_depth", "load_manifest", "load_split", "plan_counts",
+    "render_dataset", "sample_rng", "time_rendering",
 ]  # fmt: skip
