@@ -437,7 +437,9 @@ def _policies_estimate(config: QuickstartConfig, costs: dict[str, float]) -> flo
     first, as calibrated), then its env steps with learning."""
     ppo = _ppo_config(config).ppo
     envs_per_worker = -(-ppo.n_envs // ppo.workers)
+    parallel = max(1, min(ppo.workers, os.cpu_count() or 1))  # the workers build side by side
     more_objects = (len(config.policy_objects) - 1) * (envs_per_worker + 1) * costs["env"]
+    more_objects /= parallel
     start = costs["ppo_start"] + more_objects
     return len(_trained(config)) * (start + config.policy_steps * costs["ppo_step"])
 
@@ -600,7 +602,9 @@ def _time_rendering(config: QuickstartConfig, scratch: Path) -> dict[str, float]
     from graff.affordance.dataset import RenderConfig, time_rendering
 
     size = _stage1(config).model.image_size
-    names = [config.policy_objects[0]] * max(1, min(config.workers, os.cpu_count() or 1))
+    parallel = max(1, min(config.workers, os.cpu_count() or 1))
+    objects = config.policy_objects
+    names = [objects[k % len(objects)] for k in range(parallel)]  # scenes of several objects
     return time_rendering(
         names, scratch / "render", 2, RenderConfig(image_size=size), workers=len(names)
     )
@@ -644,8 +648,8 @@ def _time_ppo(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
 def _time_episodes(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
     """Evaluations on the first training object: of a trained policy (the first shipped
     one; random actions where none is shipped) over one and over three episodes (their
-    difference: two episodes; the rest: the env), of the scripted expert over one; then a
-    short video."""
+    difference: two episodes; the rest: the env), of the scripted expert over one; then two
+    videos of different lengths (their difference: frames)."""
     import gymnasium as gym
 
     from graff.evaluation.protocol import EvalConfig, evaluate
@@ -668,15 +672,21 @@ def _time_episodes(config: QuickstartConfig, scratch: Path) -> dict[str, float]:
     episode = max(three - one, 0.0) / 2
     env_s = max(one - episode, 0.0)
     expert = max(seconds("expert", 1) - env_s, 0.0)
-    steps = 20
-    env = gym.make("graff/Grasp-v0", object=name, render_mode="rgb_array",
-                   max_episode_steps=steps, obs=config.policy_obs)  # fmt: skip
     make_policy, _ = policy_factory("random")
-    start = time.perf_counter()
-    record_episode(env, make_policy(env), [scratch / "video.mp4", scratch / "video.gif"])
-    video_s = time.perf_counter() - start
-    env.close()
-    frame = max(video_s - episode * steps / VIDEO_STEPS, 0.0) / (steps // 2 + 1)
+
+    def video_seconds(steps: int) -> float:
+        env = gym.make("graff/Grasp-v0", object=name, render_mode="rgb_array",
+                       max_episode_steps=steps, obs=config.policy_obs)  # fmt: skip
+        start = time.perf_counter()
+        record_episode(env, make_policy(env), [scratch / "video.mp4", scratch / "video.gif"])
+        seconds = time.perf_counter() - start
+        env.close()
+        return seconds
+
+    # Two lengths: their difference is frames only (the renderer's start cancels out).
+    short, long = 20, 60
+    extra = video_seconds(long) - video_seconds(short) - episode * (long - short) / VIDEO_STEPS
+    frame = max(extra, 0.0) / ((long - short) // 2)
     return {"env": env_s, "episode": episode, "expert_episode": expert, "frame": frame}
 
 
