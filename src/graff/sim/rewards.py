@@ -23,15 +23,9 @@ def success_reward(held: bool) -> float:
 
 
 def hinge_distance_penalty(distance: float, threshold: float) -> float:
-    """``-(distance - threshold)`` beyond the threshold, zero within it (continuous)."""
+    """``-(distance - threshold)`` beyond the threshold, zero within it (continuous); R_aff
+    is this of the hand-to-affordance :func:`chamfer_distance`."""
     return -max(0.0, distance - threshold)
-
-
-def affordance_reward(
-    hand_points: np.ndarray, affordance_points: np.ndarray, threshold: float
-) -> float:
-    """R_aff: minus the hand-to-affordance Chamfer distance, zero within ``threshold``."""
-    return hinge_distance_penalty(chamfer_distance(hand_points, affordance_points), threshold)
 
 
 def com_reward(palm: np.ndarray, object_com: np.ndarray, threshold: float) -> float:

@@ -94,8 +94,9 @@ def step_state(
 
 TERM_FUNCTIONS: dict[str, Callable[[StepState, float], float]] = {
     "success": lambda state, _: rewards.success_reward(state.held),
-    "affordance": lambda state, threshold: rewards.affordance_reward(
-        state.hand_points, state.affordance_points, threshold
+    # R_aff: the Chamfer distance the step's state measured once, beyond the threshold.
+    "affordance": lambda state, threshold: rewards.hinge_distance_penalty(
+        state.prior_distance, threshold
     ),
     "com": lambda state, threshold: rewards.com_reward(
         state.hand_points[-1], state.object_com, threshold

@@ -77,8 +77,7 @@ class World:
 
     def contacts(self) -> ContactCounts:
         """Count the object's current contacts with the hand, thumb, fingers and table."""
-        pair = self.geom_kind[self.data.contact.geom]  # one bit per kind, OR-ed over the pair
-        pair = pair[:, 0] | pair[:, 1]
+        pair = self._contact_kinds()
         touches_object = (pair & OBJECT).astype(bool) & ~(pair & TABLE).astype(bool)
         return ContactCounts(
             hand=int(np.count_nonzero(touches_object & (pair & HAND_ANY).astype(bool))),
@@ -91,8 +90,7 @@ class World:
         """The hand's contacts with the object now: the object's collision piece each one
         touches (k,; indices into ``asset.pieces``) and its normal force (k,) in newtons."""
         geoms = self.data.contact.geom
-        pair = self.geom_kind[geoms]
-        pair = pair[:, 0] | pair[:, 1]
+        pair = self._contact_kinds()
         mask = (pair & OBJECT).astype(bool) & (pair & HAND_ANY).astype(bool)
         mask &= ~(pair & TABLE).astype(bool)
         indices = np.flatnonzero(mask)
@@ -105,6 +103,11 @@ class World:
             self.object_piece[geoms[indices, 0]], self.object_piece[geoms[indices, 1]]
         )
         return pieces, forces
+
+    def _contact_kinds(self) -> np.ndarray:
+        """Per current contact: the kinds of its two geoms, one bit each, OR-ed."""
+        pair = self.geom_kind[self.data.contact.geom]
+        return pair[:, 0] | pair[:, 1]
 
     def set_mass_scale(self, scale: float) -> None:
         """Scale the object's mass and inertia to ``scale`` x the compiled ones."""
