@@ -342,8 +342,8 @@ class GraspEnv(gym.Env):
         return info
 
     def _observe(self, state: task.StepState) -> dict[str, np.ndarray]:
-        unit_targets = self.actions.unit(self._target)
-        return observe(self.config, self.world, state, unit_targets, self._K, self.np_random)
+        unit = self.actions.unit(self._target) if "targets" in self.config.obs else None
+        return observe(self.config, self.world, state, unit, self._K, self.np_random)
 
 
 def _affordance_source(config: EnvConfig, predictor: AffordanceSource | None) -> AffordanceSource:

@@ -46,11 +46,12 @@ def observe(
     config: EnvConfig,
     world: World,
     state: StepState,
-    unit_targets: np.ndarray,
+    unit_targets: np.ndarray | None,
     intrinsics: np.ndarray,
     rng: np.random.Generator,
 ) -> dict[str, np.ndarray]:
-    """The observation of one step; ``unit_targets`` are the targets scaled to [-1, 1]."""
+    """The observation of one step; ``unit_targets`` are the targets scaled to [-1, 1]
+    (needed only with the ``targets`` stream)."""
     noise, data = config.noise, world.data
     obs: dict[str, np.ndarray] = {}
     if "image" in config.obs:
@@ -67,6 +68,7 @@ def observe(
             vectors = state.object_com - state.hand_points[-1]
         obs["distances"] = vectors.astype(np.float32).ravel()
     if "targets" in config.obs:
+        assert unit_targets is not None  # given whenever the stream is on
         obs["targets"] = np.clip(unit_targets, -1.0, 1.0).astype(np.float32)
     return obs
 
