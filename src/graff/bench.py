@@ -8,9 +8,10 @@ Two benchmarks, each with its anchors:
   reference). Targets: state env / raw physics >= 0.87 (at most 15 % overhead); image cost
   per step at most one RGB-D render pass + 1 ms.
 * ``training``: env steps/s during PPO (graff's training path: same vectorised envs,
-  normaliser, network and torch threads) against the vectorised envs alone with the same
-  workers, alternating one update's worth of steps at a time. Target: learning overhead
-  ``1 - training / env`` at most 40 %.
+  normaliser, network and torch threads) against the same PPO on the baseline path (envs in
+  worker processes, a one-thread update) and against the vectorised envs alone, alternating
+  one update's worth of steps at a time. Targets: at least 2x the baseline path; learning
+  overhead ``1 - training / env`` at most 40 %.
 
 Absolute rates depend on the machine and on whatever else runs on it; the ratios are what
 to compare. ``benchmarks/`` holds thin scripts calling this module.
@@ -223,25 +224,31 @@ def format_env(r: dict[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------- training
+BASELINE_PATH = {"parallel": "processes", "update_threads": None}
+"""The training path before threaded envs and a two-thread update (the anchor)."""
+
+
 def training_benchmark(
     preset: str = "cpu",
     obs: tuple[str, ...] = STATE_OBS,
     object_name: str = "mug",
     updates: int = 4,
 ) -> dict[str, Any]:
-    """Env steps/s inside PPO against the vectorised envs alone, same workers.
+    """Env steps/s inside PPO on the preset's path and on :data:`BASELINE_PATH`, against
+    the preset's vectorised envs alone.
 
-    The two alternate, one PPO update's worth of steps at a time, so that load on the
-    machine hits both alike (each has its own vectorised envs; the idle one's workers wait).
+    The three alternate, one PPO update's worth of steps at a time, so that load on the
+    machine hits all alike (each has its own envs; the idle ones' workers wait).
     """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import Logger
 
     from graff.policy.config import TrainConfig
-    from graff.policy.train import make_vec_env, normalize_observations, ppo_kwargs
+    from graff.policy.train import UpdateThreads, make_vec_env, normalize_observations, ppo_kwargs
 
     config = TrainConfig.from_preset(preset, objects=(object_name,), obs=tuple(obs))
+    baseline = config.with_ppo(**BASELINE_PATH)
     per_update = config.ppo.n_steps * config.ppo.n_envs
     alone = make_vec_env(config)
     alone.reset()
@@ -250,15 +257,19 @@ def training_benchmark(
     actions = rng.uniform(-1, 1, (64, alone.num_envs, n_actions))
     actions = actions.astype(np.float32)
     torch.set_num_threads(config.ppo.torch_threads)
-    model = PPO(
-        "MultiInputPolicy",
-        normalize_observations(make_vec_env(config), config),
-        **ppo_kwargs(config, run=None),
-    )
-    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
-    elapsed = {"env": 0.0, "training": 0.0}
+    models, threads = {}, {}
+    for name, variant in (("training", config), ("baseline", baseline)):
+        models[name] = PPO(
+            "MultiInputPolicy",
+            normalize_observations(make_vec_env(variant), variant),
+            **ppo_kwargs(variant, run=None),
+        )
+        models[name].set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* in /tmp
+        threads[name] = UpdateThreads(variant.ppo.torch_threads, variant.ppo.learner_update_threads)
+    elapsed = {"env": 0.0, "training": 0.0, "baseline": 0.0}
     try:
-        model.learn(per_update)  # warm-up update
+        for name, model in models.items():  # warm-up update
+            model.learn(per_update, callback=threads[name])
         for i in range(20):
             alone.step(actions[i % 64])
         for _ in range(updates):
@@ -266,37 +277,50 @@ def training_benchmark(
             for i in range(config.ppo.n_steps):
                 alone.step(actions[i % 64])
             elapsed["env"] += time.perf_counter() - start
-            start = time.perf_counter()
-            model.learn(per_update, reset_num_timesteps=False)
-            elapsed["training"] += time.perf_counter() - start
+            for name, model in models.items():
+                start = time.perf_counter()
+                model.learn(per_update, callback=threads[name], reset_num_timesteps=False)
+                elapsed[name] += time.perf_counter() - start
     finally:
         alone.close()
-        train_env = model.get_env()
-        assert train_env is not None  # PPO was built with its env
-        train_env.close()
-    env_rate_ = updates * per_update / elapsed["env"]
-    train_rate = updates * per_update / elapsed["training"]
+        for model in models.values():
+            train_env = model.get_env()
+            assert train_env is not None  # PPO was built with its env
+            train_env.close()
+    rates = {name: updates * per_update / seconds for name, seconds in elapsed.items()}
     return {
         "preset": preset,
         "obs": list(obs),
         "object": object_name,
         "envs": config.ppo.n_envs,
         "workers": config.ppo.workers,
-        "torch_threads": torch.get_num_threads(),
+        "parallel": config.parallel,
+        "torch_threads": config.ppo.torch_threads,
+        "update_threads": config.ppo.learner_update_threads,
+        "baseline": {
+            "parallel": baseline.parallel,
+            "update_threads": baseline.ppo.learner_update_threads,
+        },
         "updates": updates,
-        "env_steps_per_s": env_rate_,
-        "training_steps_per_s": train_rate,
-        "learning_overhead": 1 - train_rate / env_rate_,
+        "env_steps_per_s": rates["env"],
+        "training_steps_per_s": rates["training"],
+        "baseline_training_steps_per_s": rates["baseline"],
+        "speedup_vs_baseline": rates["training"] / rates["baseline"],
+        "learning_overhead": 1 - rates["training"] / rates["env"],
     }
 
 
 def format_training(r: dict[str, Any]) -> str:
+    base = r["baseline"]
     return "\n".join(
         [
-            f"envs: {r['envs']} over {r['workers']} workers, obs: {' '.join(r['obs'])}, "
-            f"preset: {r['preset']}",
+            f"envs: {r['envs']} on {r['workers']} {r['parallel']}, update on "
+            f"{r['update_threads']} threads, obs: {' '.join(r['obs'])}, preset: {r['preset']}",
             f"vectorised env alone : {r['env_steps_per_s']:8.0f} steps/s",
             f"PPO training         : {r['training_steps_per_s']:8.0f} steps/s",
+            f"baseline path        : {r['baseline_training_steps_per_s']:8.0f} steps/s  "
+            f"({base['parallel']}, update on {base['update_threads']} thread(s))",
+            f"speed-up vs baseline : {r['speedup_vs_baseline']:8.2f} x  (target >= 2)",
             f"learning overhead    : {100 * r['learning_overhead']:5.1f} %  (target <= 40 %)",
         ]
     )

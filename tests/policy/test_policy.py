@@ -392,3 +392,30 @@ def test_start_state_options_fail_with_one_line(tmp_path, make_start_bank):
     assert _smoke(start_states="b", start_share=0.4, start_share_until=100).start_share_at(50) == (
         pytest.approx(0.2)
     )
+
+
+@pytest.mark.slow
+def test_envs_on_threads_train_the_weights_of_envs_in_processes(tmp_path):
+    weights = {}
+    for parallel in ("processes", "threads"):
+        config = _smoke(ppo_n_envs=2, ppo_n_workers=2, ppo_parallel=parallel)
+        weights[parallel] = _parameters(train(config, tmp_path / parallel, progress=False))
+    for name, expected in weights["processes"].items():
+        torch.testing.assert_close(weights["threads"][name], expected, rtol=0, atol=0, msg=name)
+
+
+def test_the_update_gets_its_own_threads_and_the_rollout_gets_its_back(tmp_path, monkeypatch):
+    from stable_baselines3.ppo import PPO as SB3PPO
+
+    seen = []
+    update = SB3PPO.train
+
+    def record(self):
+        seen.append(torch.get_num_threads())
+        update(self)
+
+    monkeypatch.setattr(SB3PPO, "train", record)
+    config = _smoke(ppo_torch_threads=1, ppo_update_threads=2)
+    train(config, tmp_path / "run", progress=False)
+    assert seen == [2, 2, 2]  # three updates of 64 steps
+    assert torch.get_num_threads() == 1

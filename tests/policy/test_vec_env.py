@@ -1,4 +1,5 @@
-"""WorkerPoolVecEnv: several envs per worker process, with SB3's vectorised semantics."""
+"""WorkerPoolVecEnv and ThreadedVecEnv: several envs per worker process or thread, with
+SB3's vectorised semantics."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from graff.policy.config import PPOConfig, TrainConfigError
-from graff.policy.vec_env import WorkerError, WorkerPoolVecEnv
+from graff.policy.vec_env import ThreadedVecEnv, WorkerError, WorkerPoolVecEnv
 
 
 class Counter(gym.Env):
@@ -46,9 +47,12 @@ def _fns(n: int):
     return [lambda i=i: Counter(i) for i in range(n)]
 
 
-@pytest.fixture
-def pool():
-    envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork")
+@pytest.fixture(params=["processes", "threads"])
+def pool(request):
+    if request.param == "processes":
+        envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork")
+    else:
+        envs = ThreadedVecEnv(_fns(5), n_threads=2)
     yield envs
     envs.close()
 
@@ -85,7 +89,8 @@ def test_an_env_error_reaches_the_caller_with_its_traceback(pool):
     pool.reset()
     actions = np.zeros((5, 1))
     actions[3] = -6.0
-    with pytest.raises(WorkerError, match="the action is far too small"):
+    error = WorkerError if isinstance(pool, WorkerPoolVecEnv) else ValueError
+    with pytest.raises(error, match="the action is far too small"):
         pool.step(actions)
 
 
@@ -104,6 +109,8 @@ def test_an_env_that_fails_to_build_is_reported_at_construction():
 def test_worker_count_is_checked():
     with pytest.raises(ValueError, match="n_workers must be between 1 and n_envs=2"):
         WorkerPoolVecEnv(_fns(2), n_workers=3)
+    with pytest.raises(ValueError, match="n_threads must be between 1 and n_envs=2"):
+        ThreadedVecEnv(_fns(2), n_threads=0)
     with pytest.raises(TrainConfigError, match="n_workers must be between 1 and n_envs=4"):
         PPOConfig(n_envs=4, n_workers=0)
     assert PPOConfig(n_envs=4, n_workers=3).workers == 3
@@ -118,9 +125,13 @@ def test_grouping_envs_into_workers_changes_no_result():
 
     actions = np.random.default_rng(0).uniform(-1, 1, (12, 3, 30)).astype(np.float32)
     runs = []
-    for workers in (1, 2):
+    for workers, parallel in ((1, "processes"), (2, "processes"), (2, "threads")):
         config = TrainConfig.from_preset(
-            "smoke", obs=("proprio", "distances"), ppo_n_envs=3, ppo_n_workers=workers
+            "smoke",
+            obs=("proprio", "distances"),
+            ppo_n_envs=3,
+            ppo_n_workers=workers,
+            ppo_parallel=parallel,
         )
         venv = make_vec_env(config)
         venv.seed(5)  # the workers reseed their shares exactly as one DummyVecEnv would
@@ -128,6 +139,25 @@ def test_grouping_envs_into_workers_changes_no_result():
         observations += [venv.step(step_actions)[0] for step_actions in actions]
         venv.close()
         runs.append(observations)
-    for grouped, alone in zip(*runs, strict=True):
+    for alone, *grouped in zip(*runs, strict=True):
         for key in alone:
-            np.testing.assert_array_equal(grouped[key], alone[key])
+            for other in grouped:
+                np.testing.assert_array_equal(other[key], alone[key])
+
+
+def test_threads_are_refused_for_envs_that_render_and_chosen_by_auto_where_they_do_not():
+    from graff.policy.config import TrainConfig
+
+    with pytest.raises(TrainConfigError, match="cannot step envs that render"):
+        TrainConfig.from_preset("cpu", obs=("image", "proprio"), ppo_parallel="threads")
+    with pytest.raises(TrainConfigError, match="unknown parallel 'gpu'"):
+        PPOConfig(parallel="gpu")
+    with pytest.raises(TrainConfigError, match="update_threads must be a positive integer"):
+        PPOConfig(update_threads=0)
+    assert TrainConfig.from_preset("cpu").parallel == "threads"
+    assert TrainConfig.from_preset("cpu", obs=("image", "proprio")).parallel == "processes"
+    predicted = {"affordance_source": "predicted", "affordance_checkpoint": "model.pt"}
+    assert TrainConfig.from_preset("cpu", env=predicted).parallel == "processes"
+    assert TrainConfig.from_preset("paper").parallel == "processes"  # the dataclass default
+    assert PPOConfig(torch_threads=3).learner_update_threads == 3
+    assert PPOConfig(torch_threads=1, update_threads=2).learner_update_threads == 2

@@ -28,6 +28,8 @@ NETWORKS = ("graff", "mlp")
 SB3's own multi-input network (observations flattened, NatureCNN over an image) with
 separate actor and critic MLPs of ``net_width`` units, two layers each
 (:func:`graff.policy.network.policy_kwargs`)."""
+PARALLEL = ("auto", "processes", "threads")
+"""How training steps its envs in parallel (:attr:`PPOConfig.parallel`)."""
 
 
 class TrainConfigError(ValueError):
@@ -63,8 +65,14 @@ class PPOConfig:
     clip_range: float = 0.2
     n_envs: int = 16
     n_workers: int | None = None
-    """Worker processes the envs are spread over (None: one per CPU core, at most one per
-    env). The grouping changes speed only, never results: each env keeps its own seed."""
+    """Workers (processes or threads, see ``parallel``) the envs are spread over (None: one
+    per CPU core, at most one per env). The grouping changes speed only, never results:
+    each env keeps its own seed."""
+    parallel: str = "processes"
+    """How the workers step their envs: ``processes`` (worker processes, pipes between them
+    and the learner), ``threads`` (threads of the learner's process; MuJoCo's step releases
+    the GIL) or ``auto`` (threads unless the envs render: image observations or predicted
+    affordances, whose OpenGL context is bound to one thread). Same results either way."""
     n_steps: int = 2000
     """Steps per env per update."""
     n_minibatches: int = 20
@@ -94,6 +102,9 @@ class PPOConfig:
     """CPU threads of the learner. One keeps results identical across machines (the thread
     count changes floating-point summation order) and, on a few-core machine, keeps the
     learner's spinning threads off the cores the env workers need (README, Performance)."""
+    update_threads: int | None = None
+    """CPU threads of the PPO update, while the env workers wait (None: ``torch_threads``).
+    A fixed count keeps a run's results the same on every machine."""
 
     def __post_init__(self) -> None:
         positive = ("n_envs", "n_steps", "n_minibatches", "n_epochs", "checkpoint_every")
@@ -110,6 +121,14 @@ class PPOConfig:
             raise TrainConfigError(f"unknown network {self.network!r}; allowed: {allowed}")
         if not self.learning_rate > 0:
             raise TrainConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.parallel not in PARALLEL:
+            raise TrainConfigError(
+                f"unknown parallel {self.parallel!r}; allowed: {', '.join(PARALLEL)}"
+            )
+        for name in ("torch_threads", "update_threads"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int) and value > 0):
+                raise TrainConfigError(f"{name} must be a positive integer, got {value!r}")
         if self.n_workers is not None and not 1 <= self.n_workers <= self.n_envs:
             raise TrainConfigError(
                 f"n_workers must be between 1 and n_envs={self.n_envs}, got {self.n_workers}"
@@ -121,6 +140,11 @@ class PPOConfig:
         if self.n_workers is not None:
             return self.n_workers
         return min(self.n_envs, os.cpu_count() or 1)
+
+    @property
+    def learner_update_threads(self) -> int:
+        """Torch threads of the PPO update (``update_threads``, or ``torch_threads``)."""
+        return self.torch_threads if self.update_threads is None else self.update_threads
 
     @property
     def batch_size(self) -> int:
@@ -144,7 +168,8 @@ PRESETS: dict[str, PPOConfig] = {
     # Sized for a 2-core CPU (choices and their measured reasons: README, "Stage II on a
     # CPU"): 16 envs shared by the worker processes, so the policy acts on batches of 16;
     # SB3's own MLP actor and critic of 256 units; 256 steps per env per update; initial
-    # action std e^-1.
+    # action std e^-1; envs on threads of the learner's process where they do not render;
+    # two threads for the update, while the envs wait.
     "cpu": PPOConfig(
         learning_rate=3e-4,
         log_std_init=-1.0,
@@ -157,6 +182,8 @@ PRESETS: dict[str, PPOConfig] = {
         network="mlp",
         net_width=256,
         device="cpu",
+        parallel="auto",
+        update_threads=2,
     ),
 }
 
@@ -260,6 +287,24 @@ class TrainConfig:
             )
         if not self.objects:
             raise TrainConfigError("objects must name at least one object")
+        if self.ppo.parallel == "threads" and self.envs_render:
+            raise TrainConfigError(
+                "parallel='threads' cannot step envs that render (image observations or "
+                "predicted affordances: an OpenGL context is bound to one thread); use "
+                "'processes' or 'auto'"
+            )
+
+    @property
+    def envs_render(self) -> bool:
+        """Whether the training envs render (image observations, predicted affordances)."""
+        return "image" in self.obs or self.env.get("affordance_source") == "predicted"
+
+    @property
+    def parallel(self) -> str:
+        """``processes`` or ``threads``: :attr:`PPOConfig.parallel` with ``auto`` resolved."""
+        if self.ppo.parallel != "auto":
+            return self.ppo.parallel
+        return "processes" if self.envs_render else "threads"
 
     @classmethod
     def from_preset(cls, preset: str, **overrides: Any) -> TrainConfig:

@@ -45,7 +45,7 @@ from graff.policy.agent import PolicyMismatchError, TrainedPolicy
 from graff.policy.config import TrainConfig, TrainConfigError, env_options
 from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
-from graff.policy.vec_env import WorkerPoolVecEnv
+from graff.policy.vec_env import ThreadedVecEnv, WorkerPoolVecEnv
 from graff.sim.rollout import REWARD_FIELDS, EpisodeLog
 from graff.sim.start_states import StartStateBank
 
@@ -99,7 +99,8 @@ def make_env_fn(options: dict[str, Any], rank: int, seed: int):
 
 
 def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | None = None) -> VecEnv:
-    """The vectorised training envs, over ``config.ppo.workers`` processes (none when one)."""
+    """The vectorised training envs, over ``config.ppo.workers`` processes or threads
+    (:attr:`TrainConfig.parallel`; none when one)."""
     n_envs = n_envs or config.ppo.n_envs
     workers = min(config.ppo.workers, n_envs)
     seed = config.seed if seed is None else seed
@@ -107,6 +108,8 @@ def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | Non
     fns = [make_env_fn(options, rank, seed) for rank in range(n_envs)]
     if workers == 1:
         return DummyVecEnv(fns)
+    if config.parallel == "threads":
+        return ThreadedVecEnv(fns, workers)
     # One env built here first: a bad option or object fails in this process, with its own
     # message, rather than as a traceback from every worker.
     gym.make("graff/Grasp-v0", **options).close()
@@ -274,6 +277,28 @@ def load_start_states(venv: VecEnv, config: TrainConfig, run: Path) -> None:
 class _Rates:
     start: float = field(default_factory=time.perf_counter)
     steps: int = 0
+
+
+class UpdateThreads(BaseCallback):
+    """Gives the PPO update ``update`` torch threads (the envs wait meanwhile) and the
+    rollout's policy steps ``rollout`` threads. SB3 calls ``on_rollout_end`` just before
+    the update and ``on_rollout_start`` after it."""
+
+    def __init__(self, rollout: int, update: int) -> None:
+        super().__init__()
+        self.rollout, self.update = rollout, update
+
+    def _on_rollout_start(self) -> None:
+        torch.set_num_threads(self.rollout)
+
+    def _on_rollout_end(self) -> None:
+        torch.set_num_threads(self.update)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        torch.set_num_threads(self.rollout)
 
 
 class StepRate(BaseCallback):
@@ -527,6 +552,7 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
             Checkpointer(run, config.ppo.checkpoint_every, clock),
             Curricula(config),
             StepRate(),
+            UpdateThreads(config.ppo.torch_threads, config.ppo.learner_update_threads),
         ]
     )
     try:

@@ -1,4 +1,4 @@
-"""A vectorised env with several envs per worker process.
+"""Vectorised envs for training: several envs per worker process, or per thread.
 
 SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` runs one env per process,
 so on a machine with few cores the policy sees a batch of only a few observations per step.
@@ -8,6 +8,8 @@ rollout buffer, distributions) is paid per batch too. :class:`WorkerPoolVecEnv` 
 ``n_envs`` envs over ``n_workers`` processes; each worker steps its share with SB3's own
 :class:`~stable_baselines3.common.vec_env.DummyVecEnv` (auto-reset, ``terminal_observation``
 and ``TimeLimit.truncated`` as usual), so the vectorised semantics are SB3's.
+:class:`ThreadedVecEnv` steps the same envs on threads of the learner's process instead
+(MuJoCo's step releases the GIL): no pipes, no pickling, no processes to wake.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import traceback
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, cast
 
 import gymnasium as gym
@@ -235,3 +238,54 @@ def _concatenate(parts: Sequence[VecEnvObs]) -> VecEnvObs:
         dicts = cast(Sequence[dict[str, np.ndarray]], parts)
         return {key: np.concatenate([part[key] for part in dicts]) for key in dicts[0]}
     return np.concatenate(cast(Sequence[np.ndarray], parts))
+
+
+class ThreadedVecEnv(DummyVecEnv):
+    """SB3's :class:`~stable_baselines3.common.vec_env.DummyVecEnv` with each step's envs
+    stepped on ``n_threads`` threads of the learner's own process, in contiguous shares.
+
+    ``mujoco.mj_step`` releases the GIL, so the physics of the shares runs in parallel while
+    the Python around it takes turns; there are no worker processes, pipes or pickled
+    observations. Each env is stepped, reset and stored exactly as ``DummyVecEnv`` does
+    (auto-reset, ``terminal_observation``, ``TimeLimit.truncated``), so the results are those
+    of ``DummyVecEnv`` and :class:`WorkerPoolVecEnv` for the same seeds. Envs that render
+    (an OpenGL context is bound to the thread that made it) belong in processes instead.
+    """
+
+    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], n_threads: int) -> None:
+        if not 1 <= n_threads <= len(env_fns):
+            raise ValueError(
+                f"n_threads must be between 1 and n_envs={len(env_fns)}, got {n_threads}"
+            )
+        super().__init__(list(env_fns))
+        bounds = [thread * self.num_envs // n_threads for thread in range(n_threads + 1)]
+        self._shares = [range(bounds[t], bounds[t + 1]) for t in range(n_threads)]
+        self._pool = ThreadPoolExecutor(n_threads, thread_name_prefix="graff-env")
+
+    def step_wait(self) -> VecEnvStepReturn:
+        for future in [self._pool.submit(self._step_share, share) for share in self._shares]:
+            future.result()  # raises an env's exception here, in the learner's thread
+        return (
+            self._obs_from_buf(),
+            np.copy(self.buf_rews),
+            np.copy(self.buf_dones),
+            list(self.buf_infos),  # each step's info is a new dict: no deep copy needed
+        )
+
+    def _step_share(self, share: range) -> None:
+        """DummyVecEnv.step_wait's loop body, for the envs of one share."""
+        for index in share:
+            env = self.envs[index]
+            obs, reward, terminated, truncated, info = env.step(self.actions[index])
+            self.buf_rews[index] = float(reward)
+            self.buf_dones[index] = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            self.buf_infos[index] = info
+            if self.buf_dones[index]:
+                info["terminal_observation"] = obs
+                obs, self.reset_infos[index] = env.reset()
+            self._save_obs(index, obs)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+        super().close()
