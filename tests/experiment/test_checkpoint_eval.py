@@ -45,6 +45,9 @@ def test_every_checkpoint_is_evaluated_once_and_cached(run, tmp_path):
     for _, checkpoint in run_checkpoints(run):
         checkpoint.write_bytes(b"not a policy")  # a second pass must not load it again
     assert evaluate_checkpoints(run, config) == first
+    for suffix in (".zip", ".pkl"):  # a resume folder keeps only the newest checkpoint
+        (run / "checkpoints" / f"step_{64:012d}{suffix}").unlink()
+    assert evaluate_checkpoints(run, config) == first  # the cached evaluation still counts
     with pytest.raises(ValueError, match="zip"):  # other settings: evaluated, so it is read
         evaluate_checkpoints(run, EvalConfig(episodes=2, stability=False))
 

@@ -55,7 +55,9 @@ def evaluate_checkpoints(
 
     Objects default to the run's training objects. Results are cached in
     ``RUN/evaluations/`` under a name holding the step, the episode count and the seed; a
-    cached file made with other settings is evaluated again.
+    cached file made with other settings is evaluated again. A cached result whose
+    checkpoint file is gone (a run folder that keeps only its newest checkpoint) still
+    counts.
     """
     run = Path(run)
     cache = run / "evaluations"
@@ -75,7 +77,14 @@ def evaluate_checkpoints(
         write_json(path, {**settings, "checkpoint": str(checkpoint), "mean": result["mean"],
                           "per_object": result["per_object"]})  # fmt: skip
         results[step] = result["mean"]
-    return results
+    pattern = re.compile(rf"step_(\d+)_{config.episodes}ep_seed{config.seed}\.json")
+    for path in cache.glob("step_*.json") if cache.is_dir() else []:
+        match = pattern.fullmatch(path.name)
+        if match and int(match.group(1)) not in results:
+            saved = read_json(path, "checkpoint evaluation")
+            if {k: saved.get(k) for k in settings} == settings:
+                results[int(match.group(1))] = saved["mean"]
+    return dict(sorted(results.items()))
 
 
 def samples_to_level(curve: tuple[np.ndarray, np.ndarray], level: float) -> float | None:
