@@ -14,7 +14,11 @@ def test_training_benchmark_compares_ppo_with_the_same_envs_alone():
     assert result["env_steps_per_s"] > 0 and result["training_steps_per_s"] > 0
     ratio = result["training_steps_per_s"] / result["env_steps_per_s"]
     assert result["learning_overhead"] == pytest.approx(1 - ratio)
+    assert result["baseline"] == {"parallel": "processes", "update_threads": 1}
+    speedup = result["training_steps_per_s"] / result["baseline_training_steps_per_s"]
+    assert result["speedup_vs_baseline"] == pytest.approx(speedup)
     assert "learning overhead" in format_training(result)
+    assert "speed-up vs baseline" in format_training(result)
 
 
 def test_unknown_benchmarks_are_refused():

@@ -18,3 +18,24 @@ def test_a_closed_pipe_ends_quietly():
     _, stderr = process.communicate(timeout=120)
     assert b"Traceback" not in stderr, stderr.decode()
     assert process.returncode == 141
+
+
+def test_sim_video_records_a_trained_policy_in_its_training_env(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from graff.cli import main
+
+    policy = Path(__file__).parents[1] / "policies" / "graff-papermug"
+    out = tmp_path / "episode.mp4"
+    assert main(["sim", "video", "--policy", str(policy), "--yaw", "300", "--out", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["steps"] == 200 and out.stat().st_size > 10_000
+
+
+def test_sim_video_names_a_missing_policy(capsys):
+    from graff.cli import main
+
+    assert main(["sim", "video", "--policy", "runs/no-such-run"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such policy" in err[0] and "expert, random, hold" in err[0]

@@ -27,9 +27,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _add_env_args(video)
     video.add_argument(
         "--policy",
-        choices=POLICIES,
         default="expert",
-        help="scripted expert, random actions, or holding still",
+        metavar="expert|random|hold|POLICY",
+        help="scripted expert, random actions, holding still, or a trained policy (run "
+        "folder, checkpoint .zip or exported folder; the env takes its training options, "
+        "the flags given here on top)",
     )
     video.add_argument("--seed", type=int, default=0)
     video.add_argument("--yaw", type=float, default=None, help="object yaw in degrees")
@@ -78,13 +80,16 @@ def _add_env_args(parser: argparse.ArgumentParser) -> None:
     add_task_options(parser)
 
 
-def _make_env(args: argparse.Namespace, render_mode: str | None = None):
+def _make_env(
+    args: argparse.Namespace, render_mode: str | None = None, base: dict | None = None
+):
+    """The env of the flags given, on top of ``base`` options (a trained policy's)."""
     import gymnasium as gym
 
     import graff  # noqa: F401  (registers the env)
     from graff.sim.config import EnvConfig
 
-    options = {**overrides(args, EnvConfig, ENV_FIELDS), **task_options(args)}
+    options = {**(base or {}), **overrides(args, EnvConfig, ENV_FIELDS), **task_options(args)}
     return gym.make("graff/Grasp-v0", render_mode=render_mode, **options)
 
 
@@ -114,8 +119,19 @@ def _info(args: argparse.Namespace) -> int:
 def _video(args: argparse.Namespace) -> int:
     from graff.sim.video import record_episode
 
-    env = _make_env(args, render_mode="rgb_array")
-    policy = _policy(args.policy, env, args.seed)
+    if args.policy in POLICIES:
+        env = _make_env(args, render_mode="rgb_array")
+        policy = _policy(args.policy, env, args.seed)
+    else:
+        from graff.experiment.policies import policy_factory
+
+        if not Path(args.policy).exists():
+            raise FileNotFoundError(
+                f"--policy {args.policy}: no such policy (or one of {', '.join(POLICIES)})"
+            )
+        make_policy, trained = policy_factory(args.policy)
+        env = _make_env(args, render_mode="rgb_array", base=trained)
+        policy = make_policy(env)
     summary = record_episode(env, policy, args.out, seed=args.seed, yaw=args.yaw)
     env.close()
     print(json.dumps(summary, indent=2))
