@@ -294,11 +294,11 @@ def training_benchmark(
         "object": object_name,
         "envs": config.ppo.n_envs,
         "workers": config.ppo.workers,
-        "parallel": config.parallel,
+        "parallel": config.ppo.parallel,
         "torch_threads": config.ppo.torch_threads,
         "update_threads": config.ppo.learner_update_threads,
         "baseline": {
-            "parallel": baseline.parallel,
+            "parallel": baseline.ppo.parallel,
             "update_threads": baseline.ppo.learner_update_threads,
         },
         "updates": updates,

@@ -395,13 +395,15 @@ def test_start_state_options_fail_with_one_line(tmp_path, make_start_bank):
 
 
 @pytest.mark.slow
-def test_envs_on_threads_train_the_weights_of_envs_in_processes(tmp_path):
+def test_envs_inline_or_on_threads_train_the_weights_of_envs_in_processes(tmp_path):
     weights = {}
-    for parallel in ("processes", "threads"):
+    for parallel in ("processes", "inline", "threads"):
         config = _smoke(ppo_n_envs=2, ppo_n_workers=2, ppo_parallel=parallel)
         weights[parallel] = _parameters(train(config, tmp_path / parallel, progress=False))
     for name, expected in weights["processes"].items():
-        torch.testing.assert_close(weights["threads"][name], expected, rtol=0, atol=0, msg=name)
+        for parallel in ("inline", "threads"):
+            got = weights[parallel][name]
+            torch.testing.assert_close(got, expected, rtol=0, atol=0, msg=f"{parallel} {name}")
 
 
 def test_the_update_gets_its_own_threads_and_the_rollout_gets_its_back(tmp_path, monkeypatch):

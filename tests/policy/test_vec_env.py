@@ -47,10 +47,11 @@ def _fns(n: int):
     return [lambda i=i: Counter(i) for i in range(n)]
 
 
-@pytest.fixture(params=["processes", "threads"])
+@pytest.fixture(params=["processes", "inline", "threads"])
 def pool(request):
-    if request.param == "processes":
-        envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork")
+    if request.param in ("processes", "inline"):
+        inline = request.param == "inline"
+        envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork", inline=inline)
     else:
         envs = ThreadedVecEnv(_fns(5), n_threads=2)
     yield envs
@@ -100,10 +101,11 @@ def _broken(i: int) -> gym.Env:
     return Counter(i)
 
 
-def test_an_env_that_fails_to_build_is_reported_at_construction():
-    fns = [lambda i=i: _broken(i) for i in range(5)]
+@pytest.mark.parametrize("inline", [False, True])
+def test_an_env_that_fails_to_build_is_reported_at_construction(inline):
+    fns = [lambda i=i: _broken(i) for i in range(5)]  # env 3: the inline share with inline
     with pytest.raises(WorkerError, match="env 3 has no such object"):
-        WorkerPoolVecEnv(fns, n_workers=2, start_method="fork")
+        WorkerPoolVecEnv(fns, n_workers=2, start_method="fork", inline=inline)
 
 
 def test_worker_count_is_checked():
@@ -125,7 +127,7 @@ def test_grouping_envs_into_workers_changes_no_result():
 
     actions = np.random.default_rng(0).uniform(-1, 1, (12, 3, 30)).astype(np.float32)
     runs = []
-    for workers, parallel in ((1, "processes"), (2, "processes"), (2, "threads")):
+    for workers, parallel in ((1, "processes"), (2, "processes"), (2, "inline"), (2, "threads")):
         config = TrainConfig.from_preset(
             "smoke",
             obs=("proprio", "distances"),
@@ -145,19 +147,19 @@ def test_grouping_envs_into_workers_changes_no_result():
                 np.testing.assert_array_equal(other[key], alone[key])
 
 
-def test_threads_are_refused_for_envs_that_render_and_chosen_by_auto_where_they_do_not():
+def test_threads_are_refused_for_envs_that_render():
     from graff.policy.config import TrainConfig
 
     with pytest.raises(TrainConfigError, match="cannot step envs that render"):
         TrainConfig.from_preset("cpu", obs=("image", "proprio"), ppo_parallel="threads")
+    predicted = {"affordance_source": "predicted", "affordance_checkpoint": "model.pt"}
+    with pytest.raises(TrainConfigError, match="cannot step envs that render"):
+        TrainConfig.from_preset("cpu", env=predicted, ppo_parallel="threads")
     with pytest.raises(TrainConfigError, match="unknown parallel 'gpu'"):
         PPOConfig(parallel="gpu")
     with pytest.raises(TrainConfigError, match="update_threads must be a positive integer"):
         PPOConfig(update_threads=0)
-    assert TrainConfig.from_preset("cpu").parallel == "threads"
-    assert TrainConfig.from_preset("cpu", obs=("image", "proprio")).parallel == "processes"
-    predicted = {"affordance_source": "predicted", "affordance_checkpoint": "model.pt"}
-    assert TrainConfig.from_preset("cpu", env=predicted).parallel == "processes"
-    assert TrainConfig.from_preset("paper").parallel == "processes"  # the dataclass default
+    assert TrainConfig.from_preset("cpu", obs=("image", "proprio")).ppo.parallel == "inline"
+    assert TrainConfig.from_preset("paper").ppo.parallel == "processes"  # the old default
     assert PPOConfig(torch_threads=3).learner_update_threads == 3
     assert PPOConfig(torch_threads=1, update_threads=2).learner_update_threads == 2

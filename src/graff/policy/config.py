@@ -28,7 +28,7 @@ NETWORKS = ("graff", "mlp")
 SB3's own multi-input network (observations flattened, NatureCNN over an image) with
 separate actor and critic MLPs of ``net_width`` units, two layers each
 (:func:`graff.policy.network.policy_kwargs`)."""
-PARALLEL = ("auto", "processes", "threads")
+PARALLEL = ("processes", "inline", "threads")
 """How training steps its envs in parallel (:attr:`PPOConfig.parallel`)."""
 
 
@@ -70,9 +70,10 @@ class PPOConfig:
     each env keeps its own seed."""
     parallel: str = "processes"
     """How the workers step their envs: ``processes`` (worker processes, pipes between them
-    and the learner), ``threads`` (threads of the learner's process; MuJoCo's step releases
-    the GIL) or ``auto`` (threads unless the envs render: image observations or predicted
-    affordances, whose OpenGL context is bound to one thread). Same results either way."""
+    and the learner), ``inline`` (the learner's process steps one share itself, worker
+    processes the others) or ``threads`` (threads of the learner's process; MuJoCo's step
+    releases the GIL, the Python around it takes turns; not for envs that render: an
+    OpenGL context is bound to one thread). Same results every way."""
     n_steps: int = 2000
     """Steps per env per update."""
     n_minibatches: int = 20
@@ -168,8 +169,8 @@ PRESETS: dict[str, PPOConfig] = {
     # Sized for a 2-core CPU (choices and their measured reasons: README, "Stage II on a
     # CPU"): 16 envs shared by the worker processes, so the policy acts on batches of 16;
     # SB3's own MLP actor and critic of 256 units; 256 steps per env per update; initial
-    # action std e^-1; envs on threads of the learner's process where they do not render;
-    # two threads for the update, while the envs wait.
+    # action std e^-1; the learner's process steps one share of the envs itself; two
+    # threads for the update, while the envs wait.
     "cpu": PPOConfig(
         learning_rate=3e-4,
         log_std_init=-1.0,
@@ -182,7 +183,7 @@ PRESETS: dict[str, PPOConfig] = {
         network="mlp",
         net_width=256,
         device="cpu",
-        parallel="auto",
+        parallel="inline",
         update_threads=2,
     ),
 }
@@ -291,20 +292,13 @@ class TrainConfig:
             raise TrainConfigError(
                 "parallel='threads' cannot step envs that render (image observations or "
                 "predicted affordances: an OpenGL context is bound to one thread); use "
-                "'processes' or 'auto'"
+                "'inline' or 'processes'"
             )
 
     @property
     def envs_render(self) -> bool:
         """Whether the training envs render (image observations, predicted affordances)."""
         return "image" in self.obs or self.env.get("affordance_source") == "predicted"
-
-    @property
-    def parallel(self) -> str:
-        """``processes`` or ``threads``: :attr:`PPOConfig.parallel` with ``auto`` resolved."""
-        if self.ppo.parallel != "auto":
-            return self.ppo.parallel
-        return "processes" if self.envs_render else "threads"
 
     @classmethod
     def from_preset(cls, preset: str, **overrides: Any) -> TrainConfig:

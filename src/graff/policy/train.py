@@ -99,21 +99,22 @@ def make_env_fn(options: dict[str, Any], rank: int, seed: int):
 
 
 def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | None = None) -> VecEnv:
-    """The vectorised training envs, over ``config.ppo.workers`` processes or threads
-    (:attr:`TrainConfig.parallel`; none when one)."""
+    """The vectorised training envs, over ``config.ppo.workers`` workers: processes, the
+    learner's process and processes, or threads (:attr:`PPOConfig.parallel`)."""
     n_envs = n_envs or config.ppo.n_envs
     workers = min(config.ppo.workers, n_envs)
     seed = config.seed if seed is None else seed
     options = env_options(config)
     fns = [make_env_fn(options, rank, seed) for rank in range(n_envs)]
+    parallel = config.ppo.parallel
     if workers == 1:
         return DummyVecEnv(fns)
-    if config.parallel == "threads":
+    if parallel == "threads":
         return ThreadedVecEnv(fns, workers)
     # One env built here first: a bad option or object fails in this process, with its own
     # message, rather than as a traceback from every worker.
     gym.make("graff/Grasp-v0", **options).close()
-    return WorkerPoolVecEnv(fns, workers)
+    return WorkerPoolVecEnv(fns, workers, inline=parallel == "inline")
 
 
 def normalize_observations(venv: VecEnv, config: TrainConfig) -> VecNormalize:

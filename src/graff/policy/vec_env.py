@@ -7,14 +7,17 @@ Its forward pass over the paper's network costs about as much for 2 observations
 rollout buffer, distributions) is paid per batch too. :class:`WorkerPoolVecEnv` spreads
 ``n_envs`` envs over ``n_workers`` processes; each worker steps its share with SB3's own
 :class:`~stable_baselines3.common.vec_env.DummyVecEnv` (auto-reset, ``terminal_observation``
-and ``TimeLimit.truncated`` as usual), so the vectorised semantics are SB3's.
-:class:`ThreadedVecEnv` steps the same envs on threads of the learner's process instead
-(MuJoCo's step releases the GIL): no pipes, no pickling, no processes to wake.
+and ``TimeLimit.truncated`` as usual), so the vectorised semantics are SB3's. With
+``inline=True`` the learner's own process steps the last share while the workers step
+theirs, so its core works instead of waiting on the pipes. :class:`ThreadedVecEnv` steps
+the same envs on threads of the learner's process instead (MuJoCo's step releases the GIL):
+no pipes, no pickling, no processes to wake.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -35,16 +38,10 @@ class WorkerError(RuntimeError):
     """An env raised inside a worker process; the message carries its traceback."""
 
 
-def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> None:
-    parent_remote.close()
-    try:
-        envs = DummyVecEnv(env_fns.var)
-    except Exception:  # a bad option or object: the main process raises it at its first request
-        remote.send(("error", traceback.format_exc()))
-        remote.close()
-        return
-    handlers: dict[str, Callable[[Any], Any]] = {
-        "step": lambda actions: (*envs.step(actions), envs.reset_infos),
+def _handlers(envs: DummyVecEnv) -> dict[str, Callable[[Any], Any]]:
+    """What a worker does for each request, on its share of the envs."""
+    return {
+        "step": lambda actions: (*envs.step(actions), list(envs.reset_infos)),
         "reset": lambda seeds_options: _reset(envs, *seeds_options),
         "spaces": lambda _: (envs.observation_space, envs.action_space),
         "get_attr": lambda args: envs.get_attr(*args),
@@ -54,8 +51,22 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
         "is_wrapped": lambda args: envs.env_is_wrapped(*args),
         "render": lambda _: envs.get_images(),
     }
+
+
+def _worker(
+    remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper, spin: float = 0.0
+) -> None:
+    parent_remote.close()
+    try:
+        envs = DummyVecEnv(env_fns.var)
+    except Exception:  # a bad option or object: the main process raises it at its first request
+        remote.send(("error", traceback.format_exc()))
+        remote.close()
+        return
+    handlers = _handlers(envs)
     while True:
         try:
+            _spin_until_readable(remote, spin)
             command, data = remote.recv()
         except (EOFError, KeyboardInterrupt):
             break
@@ -67,6 +78,54 @@ def _worker(remote: Any, parent_remote: Any, env_fns: CloudpickleWrapper) -> Non
             remote.send(("ok", handlers[command](data)))
         except Exception:  # sent to the main process, which raises it there
             remote.send(("error", traceback.format_exc()))
+
+
+SPIN_SECONDS = 0.005
+"""How long a waiting end of a pipe polls before it blocks, with an inline share (one
+process per core, so the poll takes no core from anyone): a virtual CPU that blocks may be
+descheduled by its host, and waking it can cost about as much as the step it waited for."""
+
+
+def _spin_until_readable(remote: Any, seconds: float) -> None:
+    """Poll ``remote`` for up to ``seconds`` (then the caller's read blocks as usual)."""
+    if seconds <= 0:
+        return
+    deadline = time.perf_counter() + seconds
+    while not remote.poll() and time.perf_counter() < deadline:
+        pass
+
+
+class _InlineWorker:
+    """A worker's share stepped in the learner's own process, behind the pipe interface:
+    ``send`` does the request at once, ``recv`` returns its answer."""
+
+    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]]) -> None:
+        self.envs: DummyVecEnv | None = None
+        self._answer: tuple[str, Any] = ("ok", None)
+        try:
+            self.envs = DummyVecEnv(list(env_fns))
+        except Exception:
+            self._error = traceback.format_exc()
+        else:
+            self._handlers = _handlers(self.envs)
+
+    def send(self, request: tuple[str, Any]) -> None:
+        command, data = request
+        if self.envs is None:
+            self._answer = ("error", self._error)
+        elif command == "close":
+            self.envs.close()
+        else:
+            try:
+                self._answer = ("ok", self._handlers[command](data))
+            except Exception:  # raised as the workers' errors are, by _receive_all
+                self._answer = ("error", traceback.format_exc())
+
+    def recv(self) -> tuple[str, Any]:
+        return self._answer
+
+    def close(self) -> None:
+        pass
 
 
 def _reset(envs: DummyVecEnv, first_seed: int | None, options: list[dict]) -> tuple:
@@ -82,9 +141,12 @@ class WorkerPoolVecEnv(VecEnv):
 
     Args:
         env_fns: constructors of the envs (picklable with cloudpickle).
-        n_workers: worker processes, between 1 and ``len(env_fns)``.
+        n_workers: workers, between 1 and ``len(env_fns)``.
         start_method: multiprocessing start method (default: forkserver where available,
             as for SB3's SubprocVecEnv).
+        inline: the last share is stepped by the learner's own process, while the worker
+            processes step theirs (``n_workers - 1`` processes): the learner's core works
+            instead of waiting, and that share needs no pipe.
     """
 
     def __init__(
@@ -92,6 +154,7 @@ class WorkerPoolVecEnv(VecEnv):
         env_fns: Sequence[Callable[[], gym.Env]],
         n_workers: int,
         start_method: str | None = None,
+        inline: bool = False,
     ) -> None:
         n_envs = len(env_fns)
         if not 1 <= n_workers <= n_envs:
@@ -102,19 +165,23 @@ class WorkerPoolVecEnv(VecEnv):
         context = mp.get_context(start_method)
         bounds = [worker * n_envs // n_workers for worker in range(n_workers + 1)]
         self._shares = [range(bounds[w], bounds[w + 1]) for w in range(n_workers)]
-        self.remotes, self.processes = [], []
-        for share in self._shares:
+        self.remotes: list[Any] = []
+        self.processes: list[Any] = []
+        self._spin = SPIN_SECONDS if inline else 0.0
+        for share in self._shares[:-1] if inline else self._shares:
             remote, work_remote = context.Pipe()
             fns = CloudpickleWrapper([env_fns[i] for i in share])
             # typeshed's BaseContext (what get_context(str) returns) lacks Process; every
             # concrete context has it.
             process = context.Process(  # type: ignore[attr-defined]
-                target=_worker, args=(work_remote, remote, fns), daemon=True
+                target=_worker, args=(work_remote, remote, fns, self._spin), daemon=True
             )
             process.start()
             work_remote.close()
             self.remotes.append(remote)
             self.processes.append(process)
+        if inline:  # last, so that step_async sends to every process before stepping it
+            self.remotes.append(_InlineWorker([env_fns[i] for i in self._shares[-1]]))
         self.waiting, self.closed = False, False
         for remote in self.remotes:  # every worker answers, so one that failed to build its
             remote.send(("spaces", None))  # envs is reported here
@@ -218,13 +285,14 @@ class WorkerPoolVecEnv(VecEnv):
                 asked.append(remote)
         return [answer for share in self._receive_all(asked) for answer in share or []]
 
-    @staticmethod
-    def _receive(remote: Any) -> Any:
-        return WorkerPoolVecEnv._receive_all([remote])[0]
+    def _receive(self, remote: Any) -> Any:
+        return self._receive_all([remote])[0]
 
-    @staticmethod
-    def _receive_all(remotes: Sequence[Any]) -> list[Any]:
+    def _receive_all(self, remotes: Sequence[Any]) -> list[Any]:
         """Every worker's answer (all are read, so none is left in a pipe), or the error."""
+        for remote in remotes:
+            if not isinstance(remote, _InlineWorker):
+                _spin_until_readable(remote, self._spin)
         answers = [remote.recv() for remote in remotes]
         for status, value in answers:
             if status == "error":
