@@ -80,9 +80,7 @@ def _add_env_args(parser: argparse.ArgumentParser) -> None:
     add_task_options(parser)
 
 
-def _make_env(
-    args: argparse.Namespace, render_mode: str | None = None, base: dict | None = None
-):
+def _make_env(args: argparse.Namespace, render_mode: str | None = None, base: dict | None = None):
     """The env of the flags given, on top of ``base`` options (a trained policy's)."""
     import gymnasium as gym
 
