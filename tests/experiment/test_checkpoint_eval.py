@@ -65,3 +65,15 @@ def test_curve_cli_reports_evaluations_and_steps_to_thirty_percent(run, tmp_path
     plot = tmp_path / "c.png"
     assert main(["curve", str(run), "--evaluate", "1", "--no-progress", "--plot", str(plot)]) == 0
     assert plot.stat().st_size > 1000
+
+
+def test_curve_cli_plots_saved_curves_beside_runs(run, tmp_path, capsys):
+    out, png = tmp_path / "curve.json", tmp_path / "curves.png"
+    assert main(["curve", str(run), "--evaluate", "1", "--no-progress", "--out", str(out)]) == 0
+    argv = ["curve", str(out), str(run), "--evaluate", "1", "--no-progress", "--plot", str(png)]
+    assert main(argv) == 0  # the saved curve is plotted as it is, the run evaluated (cached)
+    assert png.stat().st_size > 10_000
+    bad = tmp_path / "other.json"
+    bad.write_text('{"success": 0.5}')
+    assert main(["curve", str(bad)]) != 0
+    assert "not a curve written by graff curve --out" in capsys.readouterr().err

@@ -130,7 +130,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "final hand-affordance distance, with the training time at each checkpoint."
         ),
     )
-    curve.add_argument("runs", type=Path, nargs="+", metavar="RUN")
+    curve.add_argument(
+        "runs", type=Path, nargs="+", metavar="RUN",
+        help="a run folder, or a curve JSON that graff curve --out wrote (to plot it beside "
+        "others; never evaluated again)",
+    )  # fmt: skip
     curve.add_argument("--bin", type=int, default=100_000, help="env steps per bin (100000)")
     curve.add_argument(
         "--out", type=Path, help="write the curve as JSON (with its command); one RUN only"
@@ -155,7 +159,12 @@ def _curve(args: argparse.Namespace) -> int:
 
     if args.out is not None and len(args.runs) > 1:
         raise ValueError("--out takes one RUN; --plot compares several")
-    results = {str(run): training_curve(run, args.bin) for run in args.runs}
+    results = {
+        (run.stem if run.is_file() else str(run)): (
+            _saved_curve(run) if run.is_file() else training_curve(run, args.bin)
+        )
+        for run in args.runs
+    }
     if args.evaluate is not None:
         _add_evaluations(results, args)
     for label, result in results.items():
@@ -169,8 +178,19 @@ def _curve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _saved_curve(path: Path) -> dict:
+    """A curve JSON written by ``graff curve --out``."""
+    from graff.io import read_json
+
+    saved = read_json(path, "curve")
+    if not isinstance(saved, dict) or "curve" not in saved:
+        raise ValueError(f"{path}: not a curve written by graff curve --out (no 'curve' key)")
+    return saved
+
+
 def _add_evaluations(results: dict[str, dict], args: argparse.Namespace) -> None:
-    """Each run's checkpoint evaluations and its env steps to the report's success level."""
+    """Each run's checkpoint evaluations and its env steps to the report's success level
+    (runs given as saved curves keep theirs)."""
     from graff.evaluation.protocol import EvalConfig
     from graff.experiment.checkpoint_eval import (
         STEPS_TO_SUCCESS_KEY,
@@ -181,6 +201,8 @@ def _add_evaluations(results: dict[str, dict], args: argparse.Namespace) -> None
 
     config = EvalConfig(episodes=args.evaluate, seed=args.eval_seed)
     for run, result in results.items():
+        if not Path(run).is_dir():
+            continue
         evaluations = evaluate_checkpoints(
             run, config, progress=not args.no_progress, workers=args.workers
         )
