@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 
 def test_a_closed_pipe_ends_quietly():
     """`graff sim info | head -1`: the reader leaves early, and graff stops without a
@@ -20,6 +22,7 @@ def test_a_closed_pipe_ends_quietly():
     assert process.returncode == 141
 
 
+@pytest.mark.slow
 def test_sim_video_records_a_trained_policy_in_its_training_env(tmp_path, capsys):
     import json
     from pathlib import Path

@@ -67,6 +67,7 @@ def test_curve_cli_reports_evaluations_and_steps_to_thirty_percent(run, tmp_path
     assert plot.stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_curve_cli_plots_saved_curves_beside_runs(run, tmp_path, capsys):
     out, png = tmp_path / "curve.json", tmp_path / "curves.png"
     assert main(["curve", str(run), "--evaluate", "1", "--no-progress", "--out", str(out)]) == 0
