@@ -17,6 +17,7 @@ no pipes, no pickling, no processes to wake.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -82,13 +83,28 @@ def _worker(
 
 SPIN_SECONDS = 0.005
 """How long a waiting end of a pipe polls before it blocks, with an inline share (one
-process per core, so the poll takes no core from anyone): a virtual CPU that blocks may be
-descheduled by its host, and waking it can cost about as much as the step it waited for."""
+process per core) and while the machine has a core to spare: a virtual CPU that blocks may
+be descheduled by its host, and waking it can cost about as much as the step it waited for.
+On a machine already running more than a process per core, polling would only take time
+from the others, so the wait blocks at once."""
+
+_load = {"checked": -1.0, "spare_core": True}
+
+
+def _spare_core() -> bool:
+    """Whether the 1-minute load average (this run's own processes included) leaves room
+    for a poll: below the core count plus one (checked once a second)."""
+    now = time.monotonic()
+    if now - _load["checked"] > 1.0:
+        _load["checked"] = now
+        _load["spare_core"] = os.getloadavg()[0] < (os.cpu_count() or 1) + 1
+    return bool(_load["spare_core"])
 
 
 def _spin_until_readable(remote: Any, seconds: float) -> None:
-    """Poll ``remote`` for up to ``seconds`` (then the caller's read blocks as usual)."""
-    if seconds <= 0:
+    """Poll ``remote`` for up to ``seconds`` while a core is spare (then the caller's read
+    blocks as usual)."""
+    if seconds <= 0 or not _spare_core():
         return
     deadline = time.perf_counter() + seconds
     while not remote.poll() and time.perf_counter() < deadline:
