@@ -131,3 +131,24 @@ def test_rendering_then_training_in_one_process():
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
     )
     assert result.returncode == 0 and "ok" in result.stdout, result.stderr[-2000:]
+
+
+def test_the_video_camera_follows_a_lifted_object_sideways_and_up():
+    import mujoco
+    import numpy as np
+
+    from graff.sim.entities import FOLLOW_FULL_RISE, THIRD_PERSON_POSE, follow_camera
+
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.02'/></body></worldbody></mujoco>"
+    )
+    data = mujoco.MjData(model)
+    target = np.array(THIRD_PERSON_POSE[1])
+    data.qpos[:3] = [target[0], target[1], 0.0]
+    mujoco.mj_kinematics(model, data)
+    np.testing.assert_allclose(follow_camera(data, 1).lookat, target)  # at rest on the table
+    data.qpos[:3] = [0.3, -0.4, 2 * FOLLOW_FULL_RISE]  # lifted high and carried aside
+    mujoco.mj_kinematics(model, data)
+    lookat = follow_camera(data, 1).lookat
+    np.testing.assert_allclose(lookat[:2], [0.3, -0.4])
+    assert lookat[2] == pytest.approx(target[2] + 2 * FOLLOW_FULL_RISE)

@@ -264,10 +264,15 @@ FOLLOW_DISTANCE_SCALE = 1.25
 wider frame that keeps the hand and the lifted object in view."""
 
 
+FOLLOW_FULL_RISE = 0.15
+"""Height (m) above the table from which the video camera follows the object sideways."""
+
+
 def follow_camera(data: mujoco.MjData, object_body: int) -> mujoco.MjvCamera:
     """A free camera looking along the fixed third-person camera's direction at a point
-    that rises with the object (never below the fixed camera's look-at point), so a lifted
-    object stays in the frame of the videos."""
+    that rises with the object (never below the fixed camera's look-at point) and, once the
+    object is off the table, slides sideways with it (fully from :data:`FOLLOW_FULL_RISE`
+    up), so a lifted object stays in the frame of the videos."""
     position, target = (np.asarray(p, dtype=float) for p in THIRD_PERSON_POSE)
     forward = (target - position) / np.linalg.norm(target - position)
     camera = mujoco.MjvCamera()
@@ -275,8 +280,10 @@ def follow_camera(data: mujoco.MjData, object_body: int) -> mujoco.MjvCamera:
     camera.distance = FOLLOW_DISTANCE_SCALE * float(np.linalg.norm(target - position))
     camera.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
     camera.elevation = float(np.degrees(np.arcsin(forward[2])))
-    rise = max(0.0, float(data.xpos[object_body, 2]) - TABLE_TOP_Z)
-    camera.lookat[:] = target + np.array([0.0, 0.0, rise])
+    obj = np.asarray(data.xpos[object_body], dtype=float)
+    rise = max(0.0, float(obj[2]) - TABLE_TOP_Z)
+    sideways = min(1.0, rise / FOLLOW_FULL_RISE) * (obj[:2] - target[:2])
+    camera.lookat[:] = target + np.array([sideways[0], sideways[1], rise])
     return camera
 
 
