@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +147,10 @@ def test_non_finite_vertices(tmp_path: Path) -> None:
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 nan\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
     with pytest.raises(AssetError, match=r"broken\.obj: mesh has non-finite"):
         import_mesh(path)
+
+
+def test_default_cache_dir_is_inside_the_environment(monkeypatch) -> None:
+    monkeypatch.delenv("GRAFF_CACHE", raising=False)
+    cache = mesh_import.default_cache_dir()
+    assert cache.is_relative_to(Path(sys.prefix))
+    assert not cache.is_relative_to(Path.home() / ".cache")

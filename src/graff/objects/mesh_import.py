@@ -14,6 +14,7 @@ import importlib.metadata
 import json
 import logging
 import os
+import sys
 from pathlib import Path
 
 import coacd
@@ -49,9 +50,10 @@ ENV_CACHE = "GRAFF_CACHE"
 
 
 def default_cache_dir() -> Path:
-    """``$GRAFF_CACHE/coacd``, else ``~/.cache/graff/coacd``."""
+    """``$GRAFF_CACHE/coacd``, else ``coacd/`` in the running environment's own cache folder
+    (``<sys.prefix>/var/cache/graff``: inside the venv, nothing is cached outside it)."""
     base = os.environ.get(ENV_CACHE)
-    return (Path(base) if base else Path.home() / ".cache" / "graff") / "coacd"
+    return (Path(base) if base else Path(sys.prefix) / "var" / "cache" / "graff") / "coacd"
 
 
 def import_mesh(
