@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import trimesh
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
+from graff.baselines.expert.config import PLAN_EDGE
+from graff.baselines.expert.controller import PLAN_STATUSES, plan_status
+from graff.baselines.expert.planning import planning_vertices
 from graff.cli import main
+from graff.evaluation.failures import FAILURE_REASONS
 from graff.evaluation.protocol import EvalConfig, run_episode
 from graff.objects.asset import ObjectAsset
 from graff.sim import task
@@ -31,6 +37,30 @@ def test_expert_lifts_a_block(block: ObjectAsset, yaw: float) -> None:
     assert expert.plan is not None and expert.plan.feasible
     assert outcome.success, f"not held for the last 50 steps (held {outcome.held_steps})"
     assert not outcome.unstable
+    assert outcome.failure is None and outcome.plan == "rehearsed"
+
+
+def test_a_grasp_that_cannot_fit_is_reported_infeasible_not_silently_tried(
+    block: ObjectAsset,
+) -> None:
+    # With 20 cm to spare between the open tips, no object fits: no candidate is feasible.
+    env = gym.make("graff/Grasp-v0", object=block)
+    expert = ScriptedExpert(env, ExpertConfig(rehearsals=0, tip_margin=0.2))
+    outcome = run_episode(env, expert, seed=0, yaw=0.0, config=EvalConfig(stability=False))
+    env.close()
+    assert expert.plan is not None and not expert.plan.feasible
+    assert expert.plan_status == outcome.plan == "infeasible"
+    assert (outcome.failure is None) == outcome.success
+    assert outcome.success or outcome.failure in FAILURE_REASONS
+
+
+def test_plan_status_names_how_the_grasp_was_chosen() -> None:
+    fits, misfits = SimpleNamespace(feasible=True), SimpleNamespace(feasible=False)
+    assert plan_status([fits], fits, rehearsals=4) == "rehearsed"
+    assert plan_status([misfits, fits], None, rehearsals=4) == "none_held"
+    assert plan_status([misfits, fits], None, rehearsals=0) == "unrehearsed"
+    assert plan_status([misfits], None, rehearsals=4) == "infeasible"
+    assert set(PLAN_STATUSES) == {"rehearsed", "none_held", "unrehearsed", "infeasible"}
 
 
 def test_plan_is_on_the_affordance_region(block: ObjectAsset) -> None:
@@ -230,3 +260,17 @@ def test_a_rolled_palm_takes_a_handle_no_palm_down_grasp_holds() -> None:
     assert not all(down[-50:])
     assert all(rolled[-50:])
     assert expert.plan is not None and expert.plan.roll == -0.35
+
+
+def test_the_planner_sees_the_faces_of_a_coarse_mesh_not_only_its_corners() -> None:
+    coarse = trimesh.creation.box(extents=[0.2, 0.1, 0.05])  # 8 vertices, 20 cm edges
+    points = planning_vertices(coarse, scale=1.0)
+    assert len(points) > 100
+    assert np.allclose(np.abs(points).max(axis=0), [0.1, 0.05, 0.025])  # on the box
+    # every point of the top face lies within PLAN_EDGE of a planning point
+    grid = np.stack(np.meshgrid(np.linspace(-0.1, 0.1, 9), np.linspace(-0.05, 0.05, 5)), -1)
+    top = np.c_[grid.reshape(-1, 2), np.full(45, 0.025)]
+    gaps = np.linalg.norm(top[:, None] - points[None], axis=-1).min(axis=1)
+    assert gaps.max() <= PLAN_EDGE
+    dense = trimesh.creation.icosphere(subdivisions=4, radius=0.03)  # edges under 1 cm
+    np.testing.assert_array_equal(planning_vertices(dense, 1.0), dense.vertices)

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -64,6 +65,12 @@ class EpisodeOutcome:
     """Share of the hand's contact force on the affordance region at the end of the episode
     (0 without contact; NaN without a contact map; None: not measured, as in journals
     written before the measure)."""
+    failure: str | None = None
+    """Why the episode failed (:data:`graff.evaluation.failures.FAILURE_REASONS`); None for a
+    success, and in journals written before the reasons were recorded."""
+    plan: str | None = None
+    """How a planning policy chose the episode's grasp (the scripted expert's
+    :data:`~graff.baselines.expert.controller.PLAN_STATUSES`); None for learned policies."""
 
     def as_row(self) -> dict:
         row = dict(self.__dict__)
@@ -137,6 +144,17 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
             float(np.mean([share > MOST_OF_THE_FORCE for share in shares])) if shares else None
         ),
     )
+
+
+def failure_counts(outcomes: Sequence[EpisodeOutcome]) -> dict[str, int]:
+    """How many of the episodes failed for each recorded reason (most frequent first); a
+    planner's failures name its plan too (``slip (none_held)``)."""
+    counts = Counter(
+        o.failure if o.plan in (None, "rehearsed") else f"{o.failure} ({o.plan})"
+        for o in outcomes
+        if not o.success and o.failure is not None
+    )
+    return dict(counts.most_common())
 
 
 def mean_metrics(rows: Sequence[GraspMetrics]) -> GraspMetrics:

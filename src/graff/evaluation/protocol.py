@@ -24,6 +24,7 @@ from tqdm import tqdm
 import graff  # noqa: F401  (registers graff/Grasp-v0)
 from graff.evaluation import metrics
 from graff.evaluation.contacts import grasp_contact_share
+from graff.evaluation.failures import failure_reason
 from graff.evaluation.journal import EpisodeJournal
 from graff.evaluation.stability import stability_test, stability_test_with_policy
 from graff.io import atomic_write, command_line, write_json
@@ -96,6 +97,10 @@ class Evaluation:
         return {
             "per_object": {name: row.as_dict() for name, row in self.per_object.items()},
             "mean": self.mean.as_dict(),
+            "failures": {
+                name: metrics.failure_counts([o for o in self.episodes if o.object == name])
+                for name in self.per_object
+            },
             "episodes": [outcome.as_row() for outcome in self.episodes],
             "config": asdict(self.config),
             "env_options": self.env_options,
@@ -150,6 +155,8 @@ def run_episode(
         return_=log.return_,
         unstable=log.unstable,
         affordance_contact_share=contact_share,
+        failure=failure_reason(log, config.hold_steps),
+        plan=getattr(policy, "plan_status", None),
     )
 
 

@@ -102,7 +102,7 @@ class GraspEnv(gym.Env):
         self._last_obs: dict[str, np.ndarray] | None = None
         self._last_info: dict[str, Any] = {}
         self._last_terms: dict[str, float] = {}
-        self._rest_com_z = 0.0
+        self._rest_com = np.zeros(3)
         self._steps = 0
         self._reset_rng: dict[str, Any] | None = None
 
@@ -202,7 +202,7 @@ class GraspEnv(gym.Env):
         self._target = self.actions.clip(self._actuated_qpos())
         data.ctrl[:] = self._target
         mujoco.mj_forward(model, data)
-        self._rest_com_z = float(data.xipos[self.world.object_body, 2])
+        self._rest_com = data.xipos[self.world.object_body].copy()
         self.instability.rearm(data)
         self._steps = 0
         self._truth_local = (
@@ -297,8 +297,9 @@ class GraspEnv(gym.Env):
         else:
             affordance_distance = chamfer_distance(hand, self._truth_local @ rotation.T + position)
         return task.step_state(
-            hand, affordance, tracked, com, contacts, com[2] - self._rest_com_z,
+            hand, affordance, tracked, com, contacts, com[2] - self._rest_com[2],
             self.config.lift_height, prior_distance, affordance_distance,
+            float(np.linalg.norm(com - self._rest_com)),
         )  # fmt: skip
 
     # -------------------------------------------------------------- internals

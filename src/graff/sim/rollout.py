@@ -34,6 +34,14 @@ class EpisodeLog:
     terms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(REWARD_FIELDS, 0.0))
     info: dict[str, Any] = field(default_factory=dict)
     """The last step's info."""
+    touched: bool = False
+    """The hand touched the object at some step."""
+    grabbed: bool = False
+    """The thumb and another finger touched it at some step."""
+    knocked: bool = False
+    """It moved more than :data:`~graff.sim.task.KNOCKED_SHIFT_M` before it was first grabbed."""
+    fell: bool = False
+    """It fell off the table at some step."""
 
     def add(self, reward: SupportsFloat, info: dict[str, Any]) -> None:
         """Record one step."""
@@ -42,6 +50,11 @@ class EpisodeLog:
         for key in self.terms:
             self.terms[key] += info[key]
         self.info = info
+        self.touched |= info["hand_object_contacts"] > 0
+        if not self.grabbed and info.get("object_shift", 0.0) > task.KNOCKED_SHIFT_M:
+            self.knocked = True
+        self.grabbed |= bool(info["grabbed"])
+        self.fell |= bool(info["fell"])
 
     @property
     def length(self) -> int:

@@ -58,6 +58,8 @@ class StepState(NamedTuple):
     """Chamfer distance hand points to the source's affordance points."""
     affordance_distance: float
     """Chamfer distance hand points to the ground-truth affordance points (NaN if unknown)."""
+    object_shift: float = 0.0
+    """How far the object's centre of mass has moved since the episode's start."""
 
 
 def step_state(
@@ -70,10 +72,12 @@ def step_state(
     lift_height: float,
     prior_distance: float,
     affordance_distance: float,
+    object_shift: float = 0.0,
 ) -> StepState:
     """A step's state from its measurements: ``contacts`` counts the object's contacts
     (``hand``, ``thumb``, ``finger``, ``table``), ``lift`` is how far its centre of mass has
-    risen since the start; lifted means off the table and risen more than ``lift_height``."""
+    risen since the start; lifted means off the table and risen more than ``lift_height``;
+    ``object_shift`` how far the centre of mass has moved at all."""
     lifted = bool(contacts.table == 0 and lift > lift_height)
     return StepState(
         hand_points=hand_points,
@@ -89,6 +93,7 @@ def step_state(
         held=is_held(contacts.thumb, contacts.finger, contacts.table, lifted),
         prior_distance=prior_distance,
         affordance_distance=affordance_distance,
+        object_shift=object_shift,
     )
 
 
@@ -112,6 +117,11 @@ def reward_terms(prior: str, state: StepState, threshold: float) -> dict[str, fl
     return {name: TERM_FUNCTIONS[name](state, threshold) for name in names}
 
 
+KNOCKED_SHIFT_M = 0.03
+"""An object whose centre of mass moves more than this before the hand first grabs it was
+knocked (pushed or toppled on the approach): a failure reason of
+:func:`graff.evaluation.failures.failure_reason`."""
+
 FALL_HEIGHT_M = -0.05
 """``info["fell"]``: the object's centre is below this (knocked off the table). The episode
 goes on to its 200 steps: ending it early would let a policy escape the (negative)
@@ -132,6 +142,7 @@ def step_info(state: StepState, terms: Mapping[str, float]) -> dict[str, Any]:
         "affordance_distance": state.affordance_distance,
         "palm_com_distance": float(np.linalg.norm(state.hand_points[-1] - state.object_com)),
         "fell": bool(state.object_com[2] < FALL_HEIGHT_M),
+        "object_shift": state.object_shift,
     }
 
 

@@ -27,6 +27,8 @@ TIP_SITES = ("S_fftip", "S_mftip", "S_rftip", "S_lftip", "S_thtip")
 TIP_BODIES = ("ffdistal", "mfdistal", "rfdistal", "lfdistal", "thdistal")
 MAX_VERTICES = 4000
 """Object vertices the planner considers (an even subsample of the visual mesh)."""
+PLAN_EDGE = 0.01
+"""Longest mesh edge (m) the planner accepts as is; longer edges are split first."""
 
 
 def _hand(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import fields
 from typing import TYPE_CHECKING, Any, cast
 
@@ -17,6 +18,26 @@ from graff.sim.rollout import rollout
 
 if TYPE_CHECKING:
     from graff.sim.grasp_env import GraspEnv
+
+
+logger = logging.getLogger(__name__)
+
+PLAN_STATUSES = {
+    "rehearsed": "a rehearsed grasp held",
+    "unrehearsed": "rehearsals are off",
+    "none_held": "no rehearsed grasp held",
+    "infeasible": "no candidate grasp fits the object between the open fingers",
+}
+"""How the expert chose an episode's grasp (:attr:`ScriptedExpert.plan_status`)."""
+
+
+def plan_status(candidates: list[GraspPlan], rehearsed: GraspPlan | None, rehearsals: int) -> str:
+    """The key of :data:`PLAN_STATUSES` for a planned episode."""
+    if rehearsed is not None:
+        return "rehearsed"
+    if not any(c.feasible for c in candidates):
+        return "infeasible"
+    return "unrehearsed" if rehearsals == 0 else "none_held"
 
 
 def _smoothstep(x: float) -> float:
@@ -47,6 +68,8 @@ class ScriptedExpert:
         self._hand: HandGeometry | None = None
         self._rehearsal: tuple[mujoco.MjModel, Any, ScriptedExpert] | None = None
         self._step = 0
+        self.plan_status: str | None = None
+        """How this episode's grasp was chosen (:data:`PLAN_STATUSES`; None: given to reset)."""
 
     def reset(self, plan: GraspPlan | None = None) -> None:
         """Plan a new episode: call after ``env.reset`` (``plan``: execute this grasp)."""
@@ -55,11 +78,24 @@ class ScriptedExpert:
             self._bind(base.model)
         assert self._ik is not None and self._hand is not None
         self._episode_steps = task.episode_steps(self.env)
+        self.plan_status = None
         if plan is None:
             candidates = grasp_candidates(self.env, self.config, self._hand)
-            plan = next(
-                (c for c in self._rehearsal_order(candidates) if self._rehearse(c)), candidates[0]
+            if not candidates:
+                raise RuntimeError(
+                    f"the expert found no grasp candidate for {base.asset.name!r} "
+                    "(every palm pose would face upwards)"
+                )
+            rehearsed = next(
+                (c for c in self._rehearsal_order(candidates) if self._rehearse(c)), None
             )
+            plan = rehearsed or candidates[0]
+            self.plan_status = plan_status(candidates, rehearsed, self.config.rehearsals)
+            if self.plan_status != "rehearsed":
+                logger.info(
+                    "expert on %s: %s; executing the best-ranked grasp",
+                    base.asset.name, PLAN_STATUSES[self.plan_status],
+                )  # fmt: skip
         self._step = 0
         self.phase = Phase.APPROACH
         self.plan = plan

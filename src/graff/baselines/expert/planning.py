@@ -7,6 +7,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import trimesh
 
 from graff.baselines.expert.config import (
     MAX_VERTICES,
@@ -14,6 +15,7 @@ from graff.baselines.expert.config import (
     PALM_BODY,
     PALM_FOOTPRINT,
     PALM_HALF_THICKNESS,
+    PLAN_EDGE,
     TIP_BODIES,
     TIP_SITES,
     ExpertConfig,
@@ -96,12 +98,26 @@ def palm_rotation(yaw: float, roll: float = 0.0) -> np.ndarray:
     return _rotation_about_z(yaw) @ NEUTRAL_PALM @ _rotation_about_z(roll)
 
 
-def _object_vertices(base: Any) -> np.ndarray:
-    """World positions of (a subsample of) the object's visual-mesh vertices."""
-    position, orientation = base.object_pose()
-    vertices = np.asarray(base.asset.visual.vertices) * base.object_scale
+def planning_vertices(mesh: trimesh.Trimesh, scale: float) -> np.ndarray:
+    """Object-frame points (simulated scale) the planner sees: the mesh's vertices, after
+    splitting any edge longer than :data:`PLAN_EDGE` (a coarse mesh, such as an 8-vertex
+    box, would otherwise show the planner its corners only), then an even subsample of at
+    most :data:`MAX_VERTICES`."""
+    if mesh.edges_unique_length.max() * scale > PLAN_EDGE:
+        vertices, _ = trimesh.remesh.subdivide_to_size(
+            mesh.vertices, mesh.faces, PLAN_EDGE / scale, max_iter=20
+        )
+    else:
+        vertices = mesh.vertices
+    vertices = np.asarray(vertices) * scale
     stride = max(1, len(vertices) // MAX_VERTICES)
-    return vertices[::stride] @ orientation.T + position
+    return vertices[::stride]
+
+
+def _object_vertices(base: Any) -> np.ndarray:
+    """World positions of the :func:`planning_vertices` of the object."""
+    position, orientation = base.object_pose()
+    return planning_vertices(base.asset.visual, base.object_scale) @ orientation.T + position
 
 
 def grasp_candidates(env: Any, config: ExpertConfig, hand: HandGeometry) -> list[GraspPlan]:
@@ -223,8 +239,8 @@ def _fit_along(
     across = offsets[:, 0] + config.grasp_across
     tips_x = hand.tips[:, 0]
     span = (across > tips_x.min() - hand.radii.max()) & (across < tips_x.max() + hand.radii.max())
-    if not span.any():
-        return config.finger_contact, config.finger_contact, True
+    if not span.any():  # nothing between the fingers: closing would grasp air
+        return config.finger_contact, config.finger_contact, False
     thumb_z, finger_z = hand.aperture
     near, far = offsets[span, 2].min(), offsets[span, 2].max()
     low = thumb_z + config.tip_margin - near
