@@ -55,6 +55,24 @@ def test_export_round_trip(graff_main, tmp_path: Path) -> None:
     np.testing.assert_array_equal(loaded.contact, expected.contact)
 
 
+def test_export_a_variant_stood_on_its_end(graff_main, tmp_path: Path, block: ObjectAsset) -> None:
+    folder = block.save(tmp_path / "block")
+    rc, _, _ = graff_main(
+        "objects", "export", str(folder), str(tmp_path / "tipped"), "--rename", "tipped",
+        "--tilt", "90", "--scale", "1.5",
+    )  # fmt: skip
+    assert rc == 0
+    tipped = ObjectAsset.load(tmp_path / "tipped")
+    assert (tipped.name, tipped.scale, tipped.category) == ("tipped", 1.5, block.category)
+    # the 10 cm tall body now lies along y, resting on the table, contact map unchanged
+    np.testing.assert_allclose(tipped.extents, block.extents[[0, 2, 1]], atol=1e-6)
+    assert tipped.visual.bounds[0, 2] == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_array_equal(tipped.contact, block.contact)
+    assert tipped.metadata["variant_of"] == "block"
+    rc, _, err = graff_main("objects", "export", str(folder), str(tmp_path / "x"), "--tilt", "90")
+    assert rc != 0 and "--rename" in err and len(err.strip().splitlines()) == 1
+
+
 def test_show_writes_png(graff_main, tmp_path: Path, block: ObjectAsset) -> None:
     folder = block.save(tmp_path / "block")
     rc, _, _ = graff_main("objects", "show", str(folder), "--out", str(tmp_path / "block.png"))

@@ -70,10 +70,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export = actions.add_parser(
         "export",
         help="write an object as an asset folder",
-        description="Write an object (mesh, contact map, collision pieces) as an asset folder.",
+        description=(
+            "Write an object (mesh, contact map, collision pieces) as an asset folder; "
+            "--rename, --scale and --tilt write a variant of it (e.g. a tall object stood "
+            "on its end: --tilt 90)."
+        ),
     )
     export.add_argument("name", help=_SPEC_HELP)
     export.add_argument("dir", type=Path, help="folder to write (created)")
+    export.add_argument("--rename", metavar="NAME", help="the variant's name")
+    export.add_argument(
+        "--scale", type=float, help="the variant's simulated scale (default: the object's)"
+    )
+    export.add_argument(
+        "--tilt",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="tip the geometry by DEG about the object's x axis, then rest it on the table "
+        "(the pose is kept, not checked for stability)",
+    )
     add_contactdb_option(export)
     export.set_defaults(func=_export)
 
@@ -145,6 +161,10 @@ def _show(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     asset = resolve_object(args.name, contactdb_root=args.contactdb_root)
+    if args.rename or args.scale is not None or args.tilt:
+        if not args.rename:
+            raise ValueError("a variant (--scale or --tilt) needs its own name: --rename NAME")
+        asset = asset.variant(args.rename, scale=args.scale, tilt_deg=args.tilt)
     print(asset.save(args.dir))
     return 0
 

@@ -193,6 +193,33 @@ class ObjectAsset:
             "yaw_range_deg": list(self.yaw_range_deg),
         }
 
+    def variant(self, name: str, scale: float | None = None, tilt_deg: float = 0.0) -> ObjectAsset:
+        """A copy named ``name``: another simulated ``scale``, and/or the geometry tipped by
+        ``tilt_deg`` about the object's x axis (90: a lying object stands on its end), then
+        put back at rest (lowest point at z = 0, footprint centred). The contact map and the
+        functional mask follow their vertices. Whether the new pose rests stably on the table
+        is for the simulation to show: the rest pose is kept, not searched for."""
+        if scale is not None and not scale > 0:
+            raise AssetError(f"object {self.name!r}: scale must be positive, got {scale}")
+        if not np.isfinite(tilt_deg):
+            raise AssetError(f"object {self.name!r}: tilt must be finite, got {tilt_deg}")
+        transform = trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0])
+        visual = self.visual.copy()
+        visual.apply_transform(transform)
+        pieces = [piece.copy() for piece in self.pieces]
+        for piece in pieces:
+            piece.apply_transform(transform)
+        offset = rest_offset(np.vstack([piece.vertices for piece in pieces]))
+        for mesh in (visual, *pieces):
+            mesh.apply_translation(offset)
+        metadata = {**self.metadata, "variant_of": self.name, "tilt_deg": float(tilt_deg)}
+        return ObjectAsset(
+            name=name, category=self.category, split=self.split, visual=visual, pieces=pieces,
+            contact=self.contact, functional=self.functional, mass=self.mass,
+            scale=self.scale if scale is None else float(scale), source=self.source,
+            metadata=metadata, yaw_range_deg=self.yaw_range_deg,
+        )  # fmt: skip
+
     # ------------------------------------------------------------------ I/O
     def save(self, folder: str | Path) -> Path:
         """Write the asset to ``folder`` (created; existing asset files are replaced)."""
@@ -268,6 +295,13 @@ class ObjectAsset:
 
 
 # ---------------------------------------------------------------------- helpers
+def rest_offset(vertices: np.ndarray) -> np.ndarray:
+    """Translation that puts the lowest point at z = 0 and centres the xy bounding box."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    centre = (lo + hi) / 2
+    return np.array([-centre[0], -centre[1], -lo[2]])
+
+
 def rest_extents(vertices: np.ndarray) -> np.ndarray:
     """Extents (3,) of points resting on z, longest first: the smallest rectangle around
     their xy footprint and their height."""

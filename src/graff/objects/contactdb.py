@@ -40,9 +40,9 @@ import trimesh
 from scipy.spatial import cKDTree
 from trimesh.transformations import euler_matrix, translation_matrix
 
-from graff.objects.asset import FRONT_YAW_RANGE_DEG, AssetError, ObjectAsset, load_mesh
+from graff.objects.asset import FRONT_YAW_RANGE_DEG, AssetError, ObjectAsset, load_mesh, rest_offset
 from graff.objects.mesh_import import convex_piece
-from graff.objects.parts import VISUAL_EDGE, Part, rest_offset
+from graff.objects.parts import VISUAL_EDGE, Part
 from graff.objects.shapes import settle
 
 ENV_ROOT = "GRAFF_CONTACTDB"
@@ -244,7 +244,7 @@ def _rest_transform(pieces: list[trimesh.Trimesh]) -> np.ndarray:
 
     The object is settled onto the hull face it rests on from the data's pose (as built-ins
     are, :func:`graff.objects.shapes.settle`), then its lowest point is put at z = 0 and its
-    footprint centred (:func:`graff.objects.parts.rest_offset`).
+    footprint centred (:func:`graff.objects.asset.rest_offset`).
     """
     settled = settle([Part(f"piece_{k}", piece) for k, piece in enumerate(pieces)])
     rotation, _, _ = trimesh.registration.procrustes(

@@ -22,8 +22,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import QhullError
 
-from graff.objects.asset import AssetError, ObjectAsset, check_mesh, load_mesh
-from graff.objects.parts import rest_offset
+from graff.objects.asset import AssetError, ObjectAsset, check_mesh, load_mesh, rest_offset
 
 log = logging.getLogger(__name__)
 

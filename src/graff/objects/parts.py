@@ -27,6 +27,7 @@ from graff.objects.asset import (
     ObjectAsset,
     Split,
     affordance_direction,
+    rest_offset,
 )
 
 VISUAL_EDGE = 0.006
@@ -158,10 +159,3 @@ def turn_to_front(asset: ObjectAsset) -> ObjectAsset:
     return replace(
         asset, visual=visual, pieces=pieces, metadata=metadata, yaw_range_deg=FRONT_YAW_RANGE_DEG
     )
-
-
-def rest_offset(vertices: np.ndarray) -> np.ndarray:
-    """Translation that puts the lowest point at z = 0 and centres the xy bounding box."""
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    centre = (lo + hi) / 2
-    return np.array([-centre[0], -centre[1], -lo[2]])
