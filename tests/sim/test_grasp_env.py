@@ -319,3 +319,23 @@ def test_rgb_array_render(block):
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8 and frame.std() > 5
+
+
+def test_an_object_that_reaches_the_hands_start_pose_is_refused(block):
+    env = gym.make("graff/Grasp-v0", object=block, scale=6.0)  # 72 cm tall
+    with pytest.raises(ConfigError, match=r"72 cm tall .* touches the hand at its start pose"):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_objects_report_how_far_they_moved(block):
+    env = gym.make("graff/Grasp-v0", object=block)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert 0.0 <= info["object_shift"] < 1e-3  # resting on the table
+    base = env.unwrapped
+    joint = base.model.body_jntadr[base.world.object_body]  # the object's free joint
+    base.data.qpos[base.model.jnt_qposadr[joint]] += 0.05  # 5 cm along x
+    mujoco.mj_forward(base.model, base.data)
+    assert base.measure().object_shift == pytest.approx(0.05, abs=2e-3)
+    env.close()

@@ -202,6 +202,12 @@ class GraspEnv(gym.Env):
         self._target = self.actions.clip(self._actuated_qpos())
         data.ctrl[:] = self._target
         mujoco.mj_forward(model, data)
+        if self.world.contacts().hand:
+            height = 100 * float(np.ptp(self.asset.visual.vertices[:, 2])) * self.object_scale
+            raise ConfigError(
+                f"object {self.asset.name!r} ({height:.0f} cm tall as simulated) touches the "
+                f"hand at its start pose (yaw {yaw:.0f} deg): too large for the task's scene"
+            )
         self._rest_com = data.xipos[self.world.object_body].copy()
         self.instability.rearm(data)
         self._steps = 0
