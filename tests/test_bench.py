@@ -9,7 +9,8 @@ from graff.bench import format_training, run, training_benchmark
 
 @pytest.mark.slow
 def test_training_benchmark_compares_ppo_with_the_same_envs_alone():
-    result = training_benchmark(preset="smoke", updates=1)
+    variants = {"inline_envs=1": {"parallel": "inline", "inline_envs": 1}}
+    result = training_benchmark(preset="smoke", updates=1, variants=variants)
     assert result["envs"] == 2 and 1 <= result["workers"] <= 2
     assert result["env_steps_per_s"] > 0 and result["training_steps_per_s"] > 0
     ratio = result["training_steps_per_s"] / result["env_steps_per_s"]
@@ -19,6 +20,11 @@ def test_training_benchmark_compares_ppo_with_the_same_envs_alone():
     assert result["speedup_vs_baseline"] == pytest.approx(speedup)
     assert "learning overhead" in format_training(result)
     assert "speed-up vs baseline" in format_training(result)
+    variant = result["variants"]["inline_envs=1"]
+    assert variant["speedup_vs_baseline"] == pytest.approx(
+        variant["training_steps_per_s"] / result["baseline_training_steps_per_s"]
+    )
+    assert "inline_envs=1" in format_training(result)
 
 
 def test_unknown_benchmarks_are_refused():

@@ -233,11 +233,13 @@ def training_benchmark(
     obs: tuple[str, ...] = STATE_OBS,
     object_name: str = "mug",
     updates: int = 4,
+    variants: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Env steps/s inside PPO on the preset's path and on :data:`BASELINE_PATH`, against
-    the preset's vectorised envs alone.
+    the preset's vectorised envs alone; ``variants`` (name: PPO overrides of the preset)
+    are measured beside them.
 
-    The three alternate, one PPO update's worth of steps at a time, so that load on the
+    All alternate, one PPO update's worth of steps at a time, so that load on the
     machine hits all alike (each has its own envs; the idle ones' workers wait).
     """
     import torch
@@ -258,7 +260,9 @@ def training_benchmark(
     actions = actions.astype(np.float32)
     torch.set_num_threads(config.ppo.torch_threads)
     models, threads = {}, {}
-    for name, variant in (("training", config), ("baseline", baseline)):
+    paths = {"training": config, "baseline": baseline}
+    paths.update({name: config.with_ppo(**ppo) for name, ppo in (variants or {}).items()})
+    for name, variant in paths.items():
         models[name] = PPO(
             "MultiInputPolicy",
             normalize_observations(make_vec_env(variant), variant),
@@ -266,7 +270,7 @@ def training_benchmark(
         )
         models[name].set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* in /tmp
         threads[name] = UpdateThreads(variant.ppo.torch_threads, variant.ppo.learner_update_threads)
-    elapsed = {"env": 0.0, "training": 0.0, "baseline": 0.0}
+    elapsed = {"env": 0.0, **dict.fromkeys(models, 0.0)}
     try:
         for name, model in models.items():  # warm-up update
             model.learn(per_update, callback=threads[name])
@@ -307,6 +311,14 @@ def training_benchmark(
         "baseline_training_steps_per_s": rates["baseline"],
         "speedup_vs_baseline": rates["training"] / rates["baseline"],
         "learning_overhead": 1 - rates["training"] / rates["env"],
+        "variants": {
+            name: {
+                "ppo": ppo,
+                "training_steps_per_s": rates[name],
+                "speedup_vs_baseline": rates[name] / rates["baseline"],
+            }
+            for name, ppo in (variants or {}).items()
+        },
     }
 
 
@@ -322,6 +334,11 @@ def format_training(r: dict[str, Any]) -> str:
             f"({base['parallel']}, update on {base['update_threads']} thread(s))",
             f"speed-up vs baseline : {r['speedup_vs_baseline']:8.2f} x  (target >= 2)",
             f"learning overhead    : {100 * r['learning_overhead']:5.1f} %  (target <= 40 %)",
+            *(
+                f"{name:<21}: {v['training_steps_per_s']:8.0f} steps/s  "
+                f"{v['speedup_vs_baseline']:5.2f} x vs baseline"
+                for name, v in r.get("variants", {}).items()
+            ),
         ]
     )
 
@@ -332,8 +349,10 @@ def run(
     steps: int = 3000,
     object_name: str = "mug",
     preset: str = "cpu",
+    inline_envs: tuple[int, ...] = (),
 ) -> dict[str, Any]:
-    """Run the chosen benchmarks; returns their results and the package versions."""
+    """Run the chosen benchmarks; returns their results and the package versions
+    (``inline_envs``: also train with the learner stepping that many envs, each)."""
     from graff.io import versions
 
     unknown = set(which) - set(BENCHMARKS)
@@ -343,7 +362,10 @@ def run(
         )
     results: dict[str, Any] = {"versions": versions()}
     if "training" in which:
-        results["training"] = training_benchmark(preset, STATE_OBS, object_name)
+        variants = {
+            f"inline_envs={n}": {"parallel": "inline", "inline_envs": n} for n in inline_envs
+        }
+        results["training"] = training_benchmark(preset, STATE_OBS, object_name, variants=variants)
     if "env" in which:
         results["env"] = env_benchmark(steps, object_name)
     return results
@@ -363,6 +385,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--steps", type=int, default=3000, help="env steps per rate (3000)")
     parser.add_argument("--object", default="mug")
     parser.add_argument("--preset", default="cpu", help="PPO preset of the training benchmark")
+    parser.add_argument(
+        "--inline-envs",
+        nargs="+",
+        type=int,
+        default=[],
+        metavar="N",
+        help="training: also measure the inline path with the learner stepping N envs",
+    )
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--out", type=Path, metavar="FILE.json", help="also write them here")
     parser.set_defaults(func=_main)
@@ -375,7 +405,7 @@ def _main(args: argparse.Namespace) -> int:
         raise ValueError(f"--steps must be >= 100, got {args.steps}")
     results = {
         "command": command_line(),
-        **run(tuple(args.only), args.steps, args.object, args.preset),
+        **run(tuple(args.only), args.steps, args.object, args.preset, tuple(args.inline_envs)),
     }
     if args.out:
         write_json(args.out, results)

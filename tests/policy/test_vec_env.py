@@ -47,11 +47,14 @@ def _fns(n: int):
     return [lambda i=i: Counter(i) for i in range(n)]
 
 
-@pytest.fixture(params=["processes", "inline", "threads"])
+@pytest.fixture(params=["processes", "inline", "inline_one_env", "threads"])
 def pool(request):
-    if request.param in ("processes", "inline"):
-        inline = request.param == "inline"
-        envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork", inline=inline)
+    if request.param in ("processes", "inline", "inline_one_env"):
+        inline = request.param != "processes"
+        envs = WorkerPoolVecEnv(
+            _fns(5), n_workers=2, start_method="fork", inline=inline,
+            inline_envs=1 if request.param == "inline_one_env" else None,
+        )  # fmt: skip
     else:
         envs = ThreadedVecEnv(_fns(5), n_threads=2)
     yield envs
@@ -163,3 +166,13 @@ def test_threads_are_refused_for_envs_that_render():
     assert TrainConfig.from_preset("paper").ppo.parallel == "processes"  # the old default
     assert PPOConfig(torch_threads=3).learner_update_threads == 3
     assert PPOConfig(torch_threads=1, update_threads=2).learner_update_threads == 2
+
+
+def test_an_inline_share_of_a_chosen_size():
+    envs = WorkerPoolVecEnv(_fns(5), n_workers=2, start_method="fork", inline=True, inline_envs=1)
+    assert [list(share) for share in envs._shares] == [[0, 1, 2, 3], [4]]
+    envs.close()
+    with pytest.raises(ValueError, match="inline_envs"):
+        WorkerPoolVecEnv(_fns(5), n_workers=2, inline=True, inline_envs=5)
+    with pytest.raises(TrainConfigError, match="inline_envs"):
+        PPOConfig(parallel="processes", inline_envs=4)

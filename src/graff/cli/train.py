@@ -30,7 +30,7 @@ PPO_FIELDS = (
     "n_epochs", "vf_coef", "clip_range", "n_steps", "n_minibatches", "max_grad_norm",
     "checkpoint_every", "normalize_obs", "normalize_reward", "network", "net_width",
     "log_std_init", "use_sde", "sde_sample_freq", "torch_threads", "update_threads",
-    "parallel",
+    "parallel", "inline_envs",
 )  # fmt: skip
 """``PPOConfig`` fields ``graff train`` offers as ``--ppo-<field>`` options."""
 PPO_FLAGS = {

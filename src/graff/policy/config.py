@@ -74,6 +74,10 @@ class PPOConfig:
     processes the others) or ``threads`` (threads of the learner's process; MuJoCo's step
     releases the GIL, the Python around it takes turns; not for envs that render: an
     OpenGL context is bound to one thread). Same results every way."""
+    inline_envs: int | None = None
+    """With ``parallel="inline"``: how many envs the learner's process steps itself (None:
+    an even share). The learner also runs the policy, so a smaller share balances the
+    cores. Speed only, never results."""
     n_steps: int = 2000
     """Steps per env per update."""
     n_minibatches: int = 20
@@ -125,6 +129,13 @@ class PPOConfig:
         if self.parallel not in PARALLEL:
             raise TrainConfigError(
                 f"unknown parallel {self.parallel!r}; allowed: {', '.join(PARALLEL)}"
+            )
+        if self.inline_envs is not None and self.parallel != "inline":
+            raise TrainConfigError("inline_envs applies to parallel='inline' only")
+        if self.inline_envs is not None and not 1 <= self.inline_envs < self.n_envs:
+            raise TrainConfigError(
+                f"inline_envs must be between 1 and n_envs - 1 = {self.n_envs - 1}, "
+                f"got {self.inline_envs}"
             )
         for name in ("torch_threads", "update_threads"):
             value = getattr(self, name)

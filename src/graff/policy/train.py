@@ -114,7 +114,10 @@ def make_vec_env(config: TrainConfig, n_envs: int | None = None, seed: int | Non
     # One env built here first: a bad option or object fails in this process, with its own
     # message, rather than as a traceback from every worker.
     gym.make("graff/Grasp-v0", **options).close()
-    return WorkerPoolVecEnv(fns, workers, inline=parallel == "inline")
+    inline = parallel == "inline"
+    return WorkerPoolVecEnv(
+        fns, workers, inline=inline, inline_envs=config.ppo.inline_envs if inline else None
+    )
 
 
 def normalize_observations(venv: VecEnv, config: TrainConfig) -> VecNormalize:

@@ -151,6 +151,17 @@ def _reset(envs: DummyVecEnv, first_seed: int | None, options: list[dict]) -> tu
     return envs.reset(), envs.reset_infos
 
 
+def _shares(n_envs: int, n_workers: int, last: int | None = None) -> list[range]:
+    """Contiguous shares of ``n_envs`` envs, as even as possible, or with ``last`` envs in
+    the last share and the rest spread evenly over the others."""
+    if last is None or n_workers == 1:
+        bounds = [worker * n_envs // n_workers for worker in range(n_workers + 1)]
+    else:
+        rest, others = n_envs - last, n_workers - 1
+        bounds = [worker * rest // others for worker in range(others + 1)] + [n_envs]
+    return [range(bounds[w], bounds[w + 1]) for w in range(n_workers)]
+
+
 class WorkerPoolVecEnv(VecEnv):
     """``len(env_fns)`` envs in ``n_workers`` subprocesses, in contiguous shares as even as
     possible (5 envs over 2 workers: envs 0-1 and 2-4).
@@ -163,6 +174,8 @@ class WorkerPoolVecEnv(VecEnv):
         inline: the last share is stepped by the learner's own process, while the worker
             processes step theirs (``n_workers - 1`` processes): the learner's core works
             instead of waiting, and that share needs no pipe.
+        inline_envs: with ``inline``, how many envs that last share holds (None: an even
+            share); the learner also runs the policy, so a smaller share balances the load.
     """
 
     def __init__(
@@ -171,16 +184,22 @@ class WorkerPoolVecEnv(VecEnv):
         n_workers: int,
         start_method: str | None = None,
         inline: bool = False,
+        inline_envs: int | None = None,
     ) -> None:
         n_envs = len(env_fns)
         if not 1 <= n_workers <= n_envs:
             raise ValueError(f"n_workers must be between 1 and n_envs={n_envs}, got {n_workers}")
+        if inline_envs is not None and not (inline and 1 <= inline_envs <= n_envs - n_workers + 1):
+            raise ValueError(
+                f"inline_envs needs inline=True and must leave each of the {n_workers - 1} "
+                f"worker processes an env: between 1 and {n_envs - n_workers + 1}, "
+                f"got {inline_envs}"
+            )
         if start_method is None:
             forkserver = "forkserver" in mp.get_all_start_methods()
             start_method = "forkserver" if forkserver else "spawn"
         context = mp.get_context(start_method)
-        bounds = [worker * n_envs // n_workers for worker in range(n_workers + 1)]
-        self._shares = [range(bounds[w], bounds[w + 1]) for w in range(n_workers)]
+        self._shares = _shares(n_envs, n_workers, inline_envs)
         self.remotes: list[Any] = []
         self.processes: list[Any] = []
         self._spin = SPIN_SECONDS if inline else 0.0
