@@ -361,8 +361,7 @@ class ThreadedVecEnv(DummyVecEnv):
                 f"n_threads must be between 1 and n_envs={len(env_fns)}, got {n_threads}"
             )
         super().__init__(list(env_fns))
-        bounds = [thread * self.num_envs // n_threads for thread in range(n_threads + 1)]
-        self._shares = [range(bounds[t], bounds[t + 1]) for t in range(n_threads)]
+        self._shares = _shares(self.num_envs, n_threads)
         self._pool = ThreadPoolExecutor(n_threads, thread_name_prefix="graff-env")
 
     def step_wait(self) -> VecEnvStepReturn:
