@@ -18,6 +18,8 @@ def test_results_doc_shows_each_file_with_its_command(tmp_path):
         "mean": {"episodes": 100, "success": 0.83, "stability": 0.5, "functionality": None},
     }
     (results / "graff_mug.json").write_text(json.dumps(evaluation))
+    with_reasons = {**evaluation, "failures": {"mug": {"knocked": 12, "slip": 5}}}
+    (results / "graff_mug_reasons.json").write_text(json.dumps(with_reasons))
     (results / "bench.json").write_text(json.dumps({"command": "graff bench", "env": {"raw": 1.5}}))
     bins = [{"yaw_low": 180.0, "yaw_high": 270.0, "success": 0.9},
             {"yaw_low": 270.0, "yaw_high": 360.0, "success": None}]  # fmt: skip
@@ -27,7 +29,9 @@ def test_results_doc_shows_each_file_with_its_command(tmp_path):
     assert main(["results", "--results", str(results), "--out", str(out)]) == 0
     text = out.read_text()
     assert "## graff_mug" in text and "`graff evaluate runs/g --episodes 100 --out x`" in text
-    assert "| mug | 100 | 83 | 50 | - |" in text
+    assert "| mug | 100 | 83 | 50 | - |\n" in text
+    assert "| mug | 100 | 83 | 50 | - | knocked 12, slip 5 |" in text
+    assert "| **mean** | 100 | 83 | 50 | - | - |" in text
     assert "## bench" in text and "| raw | 1.5 |" in text
     assert "| start yaw ° | policy: success % |" in text
     assert "| 180-270 | 90 |" in text and "| 270-360 | - |" in text

@@ -33,18 +33,25 @@ def _percent(value: Any) -> str:
 
 
 def _per_object_table(result: dict[str, Any]) -> list[str]:
+    """Per-object rates and their mean; with the failure reasons where the file has them."""
     rows = {**result.get("per_object", {}), "**mean**": result.get("mean", {})}
+    failures = result.get("failures")
+    extra = " failures (why episodes failed) |" if failures is not None else ""
     lines = [
-        "| object | episodes | success % | stability % | functionality % |",
-        "|---|---|---|---|---|",
+        "| object | episodes | success % | stability % | functionality % |" + extra,
+        "|---|---|---|---|---|" + ("---|" if extra else ""),
     ]
     for name, row in rows.items():
         if not row:
             continue
-        lines.append(
+        line = (
             f"| {name} | {row.get('episodes', 0):.0f} | {_percent(row.get('success'))} | "
             f"{_percent(row.get('stability'))} | {_percent(row.get('functionality'))} |"
         )
+        if failures is not None:
+            counts = failures.get(name, {})
+            line += " " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-") + " |"
+        lines.append(line)
     return lines
 
 
