@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from types import SimpleNamespace
@@ -20,6 +21,7 @@ from graff.evaluation.failures import FAILURE_REASONS
 from graff.evaluation.protocol import EvalConfig, run_episode
 from graff.objects.asset import ObjectAsset
 from graff.sim import task
+from graff.sim.config import ConfigError
 
 
 @pytest.fixture(scope="module")
@@ -274,3 +276,21 @@ def test_the_planner_sees_the_faces_of_a_coarse_mesh_not_only_its_corners() -> N
     assert gaps.max() <= PLAN_EDGE
     dense = trimesh.creation.icosphere(subdivisions=4, radius=0.03)  # edges under 1 cm
     np.testing.assert_array_equal(planning_vertices(dense, 1.0), dense.vertices)
+
+
+def test_an_object_without_a_contact_map_is_planned_over_its_whole_surface(
+    block: ObjectAsset,
+) -> None:
+    bare = dataclasses.replace(block, name="bare", contact=None, functional=None)
+    with pytest.raises(ConfigError, match="'surface'"):
+        gym.make("graff/Grasp-v0", object=bare)
+    env = gym.make("graff/Grasp-v0", object=bare, affordance_source="surface")
+    env.reset(seed=0)
+    points = env.unwrapped.affordance_points()
+    # spread over the whole block, cap included, not over a region
+    assert np.ptp(points[:, 2]) > 0.1 and np.ptp(points[:, 0]) > 0.05
+    expert = ScriptedExpert(env)
+    outcome = run_episode(env, expert, seed=0, yaw=0.0, config=EvalConfig(stability=False))
+    env.close()
+    assert outcome.success and outcome.plan == "rehearsed"
+    assert np.isnan(outcome.affordance_distance) and not outcome.functional

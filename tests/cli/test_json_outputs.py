@@ -40,7 +40,10 @@ def test_the_protocols_json_keeps_its_keys(command, block_folder, capsys):
     assert main([*command, *args]) == 0
     result = json.loads(capsys.readouterr().out)
     extras = ["expert"] if command[0] == "expert" else []
-    assert list(result) == ["policy", *extras, "per_object", "mean", "config", "env_options"]
+    assert list(result) == [
+        "policy", *extras, "per_object", "mean", "failures", "config", "env_options"
+    ]  # fmt: skip
+    assert result["failures"] == {"block": {}}  # the block is held: no failure to count
     assert list(result["config"]) == CONFIG
     assert list(result["per_object"]) == ["block"]
     assert list(result["per_object"]["block"]) == ROW and list(result["mean"]) == ROW

@@ -118,3 +118,11 @@ def test_mean_over_objects_leaves_unmeasured_functionality_out():
     }  # fmt: skip
     assert measured.mean_held_steps == 200 and measured.holding_at_all == 1.0
     assert mean.mean_held_steps == 100 and mean.holding_at_all == 0.5
+
+
+def test_functionality_is_not_measured_without_a_true_affordance_region():
+    # an object without a contact map: the true distance is NaN, so no grasp is judged
+    unknown = [outcome(functional=False, distance=float("nan")) for _ in range(3)]
+    row = metrics.summarise(unknown)
+    assert row.success == 1.0 and row.functionality is None
+    assert metrics.summarise([outcome(), *unknown[:1]]).functionality == 1.0

@@ -32,8 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--noise", action="store_true", help="the paper's noisy sensing/actuation")
     parser.add_argument("--mass-ratios", type=float, nargs="+", help="m/m0 grid (with scales)")
     parser.add_argument("--scale-ratios", type=float, nargs="+", help="s/s0 grid (with masses)")
-    parser.add_argument("--affordance-source", choices=("ground_truth", "predicted"))
-    parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
+    add_affordance_options(parser)
     add_protocol_options(parser)
     add_workers_option(parser)
     add_task_options(parser)
@@ -280,11 +279,33 @@ def _eval_options(trained: dict[str, Any], args: argparse.Namespace) -> dict[str
     options = {k: v for k, v in trained.items() if k != "object"}
     if args.noise:
         options["noise"] = "paper"
+    options.update(affordance_options(args))
+    options.update(task_options(args))
+    return options
+
+
+def add_affordance_options(parser: argparse.ArgumentParser) -> None:
+    """``--affordance-source`` and ``--affordance-checkpoint``: where the affordance points
+    come from (unset: the env's default, or a trained policy's own)."""
+    from graff.sim.config import AFFORDANCE_SOURCES
+
+    parser.add_argument(
+        "--affordance-source",
+        choices=AFFORDANCE_SOURCES,
+        help="ground_truth (the contact map), predicted (Stage I, with "
+        "--affordance-checkpoint) or surface (anywhere on the object: for objects "
+        "without a contact map)",
+    )
+    parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
+
+
+def affordance_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The env options :func:`add_affordance_options`' flags set."""
+    options: dict[str, Any] = {}
     if args.affordance_source:
         options["affordance_source"] = args.affordance_source
     if args.affordance_checkpoint:
         options["affordance_checkpoint"] = args.affordance_checkpoint
-    options.update(task_options(args))
     return options
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
-from graff.cli.evaluate import add_protocol_options, add_workers_option
+from graff.cli.evaluate import add_affordance_options, add_protocol_options, add_workers_option
 from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
 
@@ -66,6 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--mass", type=float, default=None, help="object mass in kg (default: the object's)"
     )
+    add_affordance_options(run)
     add_protocol_options(run, defaults=_expert_protocol())
     add_workers_option(run)
     add_task_options(run)
@@ -126,7 +127,7 @@ def _bank(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from graff.cli.evaluate import eval_config, open_journal, print_table
+    from graff.cli.evaluate import affordance_options, eval_config, open_journal, print_table
     from graff.evaluation.protocol import evaluate, write_results
 
     if args.video_episodes < 1:
@@ -134,6 +135,7 @@ def _run(args: argparse.Namespace) -> int:
     expert = ExpertConfig(**overrides(args, ExpertConfig, EXPERT_FIELDS))
     config = eval_config(args, defaults=_expert_protocol())
     options: dict[str, Any] = {} if args.mass is None else {"mass": args.mass}
+    options.update(affordance_options(args))
     options.update(task_options(args))
     label = {
         "policy": "expert",

@@ -90,7 +90,8 @@ class GraspMetrics:
     """Rates over a set of episodes (one object's, or a mean over objects).
 
     ``success`` and ``stability`` are shares of all episodes; ``functionality`` is the share
-    of successful grasps that are functional (None, not measured, when none succeeded), and
+    of successful grasps that are functional (None, not measured, when none succeeded or the
+    object has no true affordance region), and
     ``functional_grasps`` the share of all episodes that are functional grasps; ``unstable``
     the share of episodes a simulation instability ended. ``mean_held_steps`` (steps held
     anywhere in an episode) and ``holding_at_all`` (the share of episodes that held the
@@ -124,6 +125,8 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         raise ValueError("no episodes to summarise")
     successes = sum(o.success for o in outcomes)
     functional = sum(o.functional for o in outcomes)
+    # Functionality needs the true affordance region: not measured (None) without one.
+    judged = sum(o.success and bool(np.isfinite(o.affordance_distance)) for o in outcomes)
     shares = [
         share
         for o in outcomes
@@ -133,7 +136,7 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         episodes=n,
         success=successes / n,
         stability=sum(o.stable for o in outcomes) / n,
-        functionality=functional / successes if successes else None,
+        functionality=functional / judged if judged else None,
         functional_grasps=functional / n,
         final_affordance_distance=_nanmean([o.affordance_distance for o in outcomes]),
         unstable=sum(o.unstable for o in outcomes) / n,

@@ -79,9 +79,28 @@ class GroundTruthSource:
             if len(region) == 0:
                 raise ValueError(
                     f"object {asset.name!r} has no ground-truth affordance region "
-                    "(no contact map); use affordance_source='predicted'"
+                    "(no contact map); use affordance_source='predicted' (Stage I) or "
+                    "'surface' (anywhere on the object)"
                 )
             self._cache[key] = region[farthest_point_sampling(region, self.num_points)] * scale
+        return self._cache[key]
+
+
+class SurfaceSource:
+    """Farthest-point samples of the object's whole surface: no knowledge of where to hold
+    it (for objects without a contact map, such as imported meshes, or as a no-affordance
+    control)."""
+
+    def __init__(self, num_points: int) -> None:
+        self.num_points = num_points
+        self._cache: dict[tuple[str, float], np.ndarray] = {}
+
+    def points_at_reset(self, env: ResetScene) -> np.ndarray:
+        asset, scale = env.asset, env.object_scale
+        key = (asset.name, scale)
+        if key not in self._cache:
+            vertices = np.asarray(asset.visual.vertices)
+            self._cache[key] = vertices[farthest_point_sampling(vertices, self.num_points)] * scale
         return self._cache[key]
 
 

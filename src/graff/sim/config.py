@@ -20,7 +20,7 @@ OBS_STREAMS = ("image", "proprio", "distances", "targets")
 targets are state the other streams do not show (how hard the fingers squeeze)."""
 STATE_OBS = ("proprio", "distances")
 """The state-only streams: the env's default, and what the CPU presets train on."""
-AFFORDANCE_SOURCES = ("ground_truth", "predicted")
+AFFORDANCE_SOURCES = ("ground_truth", "predicted", "surface")
 ACTION_MODES = ("delta", "absolute")
 """``delta``: each action moves the actuators' position targets by up to ``action_delta`` of
 their control range per step (the paper's "delta angles"); ``absolute``: each action is the
@@ -77,7 +77,9 @@ class EnvConfig:
             or a list of them (each episode samples one).
         obs: observation streams, a subset of :data:`OBS_STREAMS`.
         prior: ``"graff"`` (affordance inputs and reward), ``"com"`` or ``"none"``.
-        affordance_source: ``"ground_truth"`` or ``"predicted"`` (needs ``affordance_checkpoint``).
+        affordance_source: ``"ground_truth"``, ``"predicted"`` (needs ``affordance_checkpoint``)
+            or ``"surface"`` (points spread over the whole object: no affordance knowledge,
+            for objects without a contact map).
         yaw_range_deg: (low, high) yaw range in degrees for reset, overriding each object's
             own range (``None``: the object's, which turns its functional part to the hand).
         action_mode: ``"delta"`` or ``"absolute"`` (see :data:`ACTION_MODES`).

@@ -33,7 +33,12 @@ from gymnasium import spaces
 from graff.objects.asset import ObjectAsset
 from graff.sim import entities, task
 from graff.sim.actions import ActionMap
-from graff.sim.affordance_points import AffordanceSource, GroundTruthSource, PointTracker
+from graff.sim.affordance_points import (
+    AffordanceSource,
+    GroundTruthSource,
+    PointTracker,
+    SurfaceSource,
+)
 from graff.sim.camera import CameraPose, intrinsics
 from graff.sim.config import ConfigError, EnvConfig, reset_yaw_range
 from graff.sim.curriculum import ResetCurriculum
@@ -362,6 +367,8 @@ def _affordance_source(config: EnvConfig, predictor: AffordanceSource | None) ->
                 "with gym.make('graff/Grasp-v0', ...) or pass predictor="
             )
         return predictor
+    if config.affordance_source == "surface":
+        return SurfaceSource(config.num_affordance_points)
     return GroundTruthSource(config.num_affordance_points)
 
 
@@ -376,6 +383,6 @@ def _resolve(spec: str | ObjectAsset, config: EnvConfig, needs_truth: bool) -> O
     if needs_truth and not asset.has_contact_map:
         raise ConfigError(
             f"object {asset.name!r} has no contact map, so prior='graff' needs "
-            "affordance_source='predicted'"
+            "affordance_source='predicted' (Stage I) or 'surface' (anywhere on the object)"
         )
     return asset

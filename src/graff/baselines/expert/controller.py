@@ -151,7 +151,9 @@ class ScriptedExpert:
         options = {f.name: getattr(base.config, f.name) for f in fields(base.config)}
         options.update(
             object=base.asset, obs=("proprio",), prior="none", noise=None,
-            affordance_source="ground_truth", affordance_checkpoint=None,
+            # its points feed no reward (prior none): any source that needs no predictor
+            affordance_source="ground_truth" if base.asset.has_contact_map else "surface",
+            affordance_checkpoint=None,
         )  # fmt: skip
         return GraspEnv(**options)
 
