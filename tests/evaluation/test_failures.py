@@ -30,10 +30,13 @@ def _log(steps: list[dict], held: list[bool] | None = None, unstable: bool = Fal
         ([GRIP] * 200, None, "no_lift"),
         ([GRIP] * 200, [False] * 50 + [True] * 100 + [False] * 50, "slip"),
         ([GRIP] * 200, [False] * 160 + [True] * 40, "late"),
-        # pushed 4 cm before the first grab: a collision on the approach ...
-        ([{**TOUCH, "object_shift": 0.04}] + [GRIP] * 199, None, "knocked"),
-        # ... but moving it once gripped is what a lift does
-        ([GRIP] * 100 + [{**GRIP, "object_shift": 0.1}] * 100, [False] * 200, "no_lift"),
+        # pushed 4 cm and never gripped: a collision on the approach ...
+        ([{**TOUCH, "object_shift": 0.04}] * 200, None, "knocked"),
+        # ... the same push, then a grip: the grasp got further, to no_lift ...
+        ([{**TOUCH, "object_shift": 0.04}] + [GRIP] * 199, None, "no_lift"),
+        # ... and moving it once gripped is what a lift does, not a knock
+        ([GRIP] + [{**GRIP, "object_shift": 0.1}] * 199, [False] * 200, "no_lift"),
+        ([GRIP] + [{**TOUCH, "object_shift": 0.1}] * 199, None, "no_lift"),
         ([TOUCH] * 199 + [{**TOUCH, "fell": True}], None, "fell"),
     ],
 )
