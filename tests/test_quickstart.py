@@ -147,6 +147,7 @@ def tiny_fpn(monkeypatch):
     )
 
 
+@pytest.mark.slow
 def test_calibration_measures_every_unit_cost(monkeypatch, tiny_fpn):
     # The two measurements that start worker processes are faked; the rest run for real.
     rendering = {"worker": 1.0, "instance": 1.0, "image": 0.1}

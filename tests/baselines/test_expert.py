@@ -105,6 +105,7 @@ def test_expert_run_json_matches_graff_evaluate(
     assert (video / "block-0.mp4").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_an_expert_run_in_two_processes_gives_the_results_of_one(
     block_folder: Path, tmp_path: Path
 ) -> None:

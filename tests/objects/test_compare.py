@@ -2,10 +2,13 @@
 
 import json
 
+import pytest
+
 from graff.cli import main
 from graff.objects.builtin import PAPER_EXTENTS_CM
 
 
+@pytest.mark.slow
 def test_compare_reports_sizes_and_coverage_without_contactdb(tmp_path, capsys) -> None:
     out = tmp_path / "compare.json"
     assert (

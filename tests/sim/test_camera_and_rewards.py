@@ -117,6 +117,7 @@ def test_tracker_follows_the_pose_and_adds_noise():
     assert 0 < np.abs(tracked - truth).max() < 0.05
 
 
+@pytest.mark.slow
 def test_rendering_then_training_in_one_process():
     """Mesa's EGL and triton (torch's optimisers) both bundle LLVM: triton imported after a
     GL context segfaulted the process. Render first, then build an optimiser."""
