@@ -295,3 +295,16 @@ def test_an_object_without_a_contact_map_is_planned_over_its_whole_surface(
     env.close()
     assert outcome.success and outcome.plan == "rehearsed"
     assert np.isnan(outcome.affordance_distance) and not outcome.functional
+
+
+def test_expert_run_plans_an_object_without_a_contact_map_over_its_surface(
+    block: ObjectAsset, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bare = dataclasses.replace(block, name="bare", contact=None, functional=None)
+    folder = str(bare.save(tmp_path / "bare"))
+    common = ["expert", "run", "--objects", folder, "--episodes", "1", "--no-stability"]
+    assert main([*common, "--json", "--no-progress"]) != 0
+    assert "'surface'" in capsys.readouterr().err
+    assert main([*common, "--affordance-source", "surface", "--json", "--no-progress"]) == 0
+    row = json.loads(capsys.readouterr().out)["per_object"]["bare"]
+    assert row["success"] == 1.0 and row["functionality"] is None  # no true region to judge
