@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -12,6 +13,7 @@ from graff.evaluation.protocol import EvalConfig
 from graff.experiment.checkpoint_eval import (
     evaluate_checkpoints,
     run_checkpoints,
+    spaced_checkpoints,
     steps_to_success,
 )
 from graff.policy.config import TrainConfig
@@ -78,3 +80,14 @@ def test_curve_cli_plots_saved_curves_beside_runs(run, tmp_path, capsys):
     bad.write_text('{"success": 0.5}')
     assert main(["curve", str(bad)]) != 0
     assert "not a curve written by graff curve --out" in capsys.readouterr().err
+
+
+def test_spaced_checkpoints_keep_the_first_past_each_multiple():
+    checkpoints = [
+        (s, Path(f"step_{s}.zip")) for s in (253952, 503808, 1003520, 1253376, 2002944, 2252800)
+    ]
+    kept = [step for step, _ in spaced_checkpoints(checkpoints, every=1_000_000)]
+    assert kept == [1003520, 2002944]
+    assert spaced_checkpoints(checkpoints, None) == checkpoints
+    with pytest.raises(ValueError, match="positive"):
+        spaced_checkpoints(checkpoints, 0)

@@ -147,6 +147,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="also evaluate every checkpoint with EPISODES deterministic episodes per object "
         "(cached in RUN/evaluations/) and report the env steps to 30 %% success",
     )  # fmt: skip
+    curve.add_argument(
+        "--evaluate-every", type=int, metavar="STEPS",
+        help="with --evaluate: only the first checkpoint past each multiple of STEPS",
+    )  # fmt: skip
     curve.add_argument("--eval-seed", type=int, default=0, help="evaluation seed (0)")
     add_workers_option(curve)
     curve.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -159,6 +163,8 @@ def _curve(args: argparse.Namespace) -> int:
 
     if args.out is not None and len(args.runs) > 1:
         raise ValueError("--out takes one RUN; --plot compares several")
+    if args.evaluate_every is not None and args.evaluate is None:
+        raise ValueError("--evaluate-every needs --evaluate EPISODES")
     results = {
         (run.stem if run.is_file() else str(run)): (
             _saved_curve(run) if run.is_file() else training_curve(run, args.bin)
@@ -204,8 +210,9 @@ def _add_evaluations(results: dict[str, dict], args: argparse.Namespace) -> None
         if not Path(run).is_dir():
             continue
         evaluations = evaluate_checkpoints(
-            run, config, progress=not args.no_progress, workers=args.workers
-        )
+            run, config, progress=not args.no_progress, workers=args.workers,
+            every=args.evaluate_every,
+        )  # fmt: skip
         result["evaluations"] = {str(step): row for step, row in evaluations.items()}
         result[STEPS_TO_SUCCESS_KEY] = steps_to_success(evaluations, SUCCESS_LEVEL)
 

@@ -43,15 +43,34 @@ def run_checkpoints(run: str | Path) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
+def spaced_checkpoints(
+    checkpoints: list[tuple[int, Path]], every: int | None
+) -> list[tuple[int, Path]]:
+    """The first of ``checkpoints`` (in step order) at or past each multiple of ``every``
+    env steps; all of them when ``every`` is None."""
+    if every is None:
+        return checkpoints
+    if every < 1:
+        raise ValueError(f"every must be a positive number of env steps, got {every}")
+    kept, threshold = [], every
+    for step, path in checkpoints:
+        if step >= threshold:
+            kept.append((step, path))
+            threshold = (step // every + 1) * every
+    return kept
+
+
 def evaluate_checkpoints(
     run: str | Path,
     config: EvalConfig,
     objects: list[str] | None = None,
     progress: bool = False,
     workers: int = 1,
+    every: int | None = None,
 ) -> dict[int, dict[str, Any]]:
     """The protocol's mean metrics for each checkpoint of ``run`` (env steps -> metrics),
-    the episodes in ``workers`` processes.
+    the episodes in ``workers`` processes; ``every``: only the first checkpoint at or past
+    each multiple of ``every`` env steps (a long run's curve at a fraction of the cost).
 
     Objects default to the run's training objects. Results are cached in
     ``RUN/evaluations/`` under a name holding the step, the episode count and the seed; a
@@ -63,7 +82,7 @@ def evaluate_checkpoints(
     cache = run / "evaluations"
     settings = {"config": asdict(config), "objects": objects}
     results: dict[int, dict[str, Any]] = {}
-    for step, checkpoint in run_checkpoints(run):
+    for step, checkpoint in spaced_checkpoints(run_checkpoints(run), every):
         path = cache / f"step_{step:012d}_{config.episodes}ep_seed{config.seed}.json"
         if path.is_file():
             saved = read_json(path, "checkpoint evaluation")
