@@ -91,3 +91,8 @@ def test_spaced_checkpoints_keep_the_first_past_each_multiple():
     assert spaced_checkpoints(checkpoints, None) == checkpoints
     with pytest.raises(ValueError, match="positive"):
         spaced_checkpoints(checkpoints, 0)
+
+
+def test_evaluate_every_needs_evaluate(tmp_path, capsys):
+    assert main(["curve", str(tmp_path), "--evaluate-every", "1000000"]) != 0
+    assert "--evaluate-every needs --evaluate" in capsys.readouterr().err
