@@ -64,8 +64,9 @@ class AffordanceSource(Protocol):
         ...
 
 
-class GroundTruthSource:
-    """Farthest-point samples of the object asset's affordance region (contact > 0.5)."""
+class _SampledSource:
+    """Farthest-point samples of an object-frame point set (:meth:`region`), cached per
+    object and scale."""
 
     def __init__(self, num_points: int) -> None:
         self.num_points = num_points
@@ -75,33 +76,36 @@ class GroundTruthSource:
         asset, scale = env.asset, env.object_scale
         key = (asset.name, scale)
         if key not in self._cache:
-            region = asset.affordance_points
-            if len(region) == 0:
-                raise ValueError(
-                    f"object {asset.name!r} has no ground-truth affordance region "
-                    "(no contact map); use affordance_source='predicted' (Stage I) or "
-                    "'surface' (anywhere on the object)"
-                )
+            region = self.region(asset)
             self._cache[key] = region[farthest_point_sampling(region, self.num_points)] * scale
         return self._cache[key]
 
+    def region(self, asset: ObjectAsset) -> np.ndarray:
+        """The object-frame points (unscaled) the N points are sampled from."""
+        raise NotImplementedError
 
-class SurfaceSource:
+
+class GroundTruthSource(_SampledSource):
+    """Farthest-point samples of the object asset's affordance region (contact > 0.5)."""
+
+    def region(self, asset: ObjectAsset) -> np.ndarray:
+        region = asset.affordance_points
+        if len(region) == 0:
+            raise ValueError(
+                f"object {asset.name!r} has no ground-truth affordance region "
+                "(no contact map); use affordance_source='predicted' (Stage I) or "
+                "'surface' (anywhere on the object)"
+            )
+        return region
+
+
+class SurfaceSource(_SampledSource):
     """Farthest-point samples of the object's whole surface: no knowledge of where to hold
     it (for objects without a contact map, such as imported meshes, or as a no-affordance
     control)."""
 
-    def __init__(self, num_points: int) -> None:
-        self.num_points = num_points
-        self._cache: dict[tuple[str, float], np.ndarray] = {}
-
-    def points_at_reset(self, env: ResetScene) -> np.ndarray:
-        asset, scale = env.asset, env.object_scale
-        key = (asset.name, scale)
-        if key not in self._cache:
-            vertices = np.asarray(asset.visual.vertices)
-            self._cache[key] = vertices[farthest_point_sampling(vertices, self.num_points)] * scale
-        return self._cache[key]
+    def region(self, asset: ObjectAsset) -> np.ndarray:
+        return np.asarray(asset.visual.vertices)
 
 
 class PointTracker:
