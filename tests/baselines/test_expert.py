@@ -20,6 +20,7 @@ from graff.cli import main
 from graff.evaluation.failures import FAILURE_REASONS
 from graff.evaluation.protocol import EvalConfig, run_episode
 from graff.objects.asset import ObjectAsset
+from graff.objects.parts import Part, assemble, box, place
 from graff.sim import task
 from graff.sim.config import ConfigError
 
@@ -308,3 +309,32 @@ def test_expert_run_plans_an_object_without_a_contact_map_over_its_surface(
     assert main([*common, "--affordance-source", "surface", "--json", "--no-progress"]) == 0
     row = json.loads(capsys.readouterr().out)["per_object"]["bare"]
     assert row["success"] == 1.0 and row["functionality"] is None  # no true region to judge
+
+
+def _post() -> ObjectAsset:
+    """A 4 x 4 x 24 cm post standing upright (above the open fingertips at the start), its
+    top third the affordance region."""
+    parts = [
+        Part("post", box([0.04, 0.04, 0.16])),
+        Part("top", place(box([0.04, 0.04, 0.08]), [0.0, 0.0, 0.12]), functional=True),
+    ]
+    return assemble("post", "post", "seen", parts, contact=lambda v, f: f.astype(float))
+
+
+def test_over_a_tall_object_the_approach_rises_first_and_touches_nothing(
+    block: ObjectAsset,
+) -> None:
+    env = gym.make("graff/Grasp-v0", object=block)
+    expert = ScriptedExpert(env, ExpertConfig(rehearsals=0))
+    env.reset(seed=0, options={"yaw": 0.0})
+    expert.reset()
+    assert expert._q_via is None  # a low object: the straight approach, as before
+    env = gym.make("graff/Grasp-v0", object=_post())
+    expert = ScriptedExpert(env, ExpertConfig(rehearsals=0))
+    env.reset(seed=0, options={"yaw": 0.0})
+    expert.reset()
+    assert expert._q_via is not None
+    for _ in range(expert.config.approach_steps):
+        *_, info = env.step(expert.act())
+        assert info["hand_object_contacts"] == 0
+    assert float(env.unwrapped.object_pose()[1][2, 2]) > 0.99  # still upright

@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 import graff.cli
-from graff.objects.asset import ObjectAsset
+from graff.objects.asset import AssetError, ObjectAsset
 from graff.objects.builtin import builtin_names, make_builtin
 
 ROW_KEYS = {"name", "category", "split", "source", "pieces", "affordance_points"}
@@ -57,11 +57,11 @@ def test_export_round_trip(graff_main, tmp_path: Path) -> None:
 
 def test_export_a_variant_stood_on_its_end(graff_main, tmp_path: Path, block: ObjectAsset) -> None:
     folder = block.save(tmp_path / "block")
-    rc, _, _ = graff_main(
+    rc, _, err = graff_main(
         "objects", "export", str(folder), str(tmp_path / "tipped"), "--rename", "tipped",
         "--tilt", "90", "--scale", "1.5",
     )  # fmt: skip
-    assert rc == 0
+    assert rc == 0 and "warning" not in err
     tipped = ObjectAsset.load(tmp_path / "tipped")
     assert (tipped.name, tipped.scale, tipped.category) == ("tipped", 1.5, block.category)
     # the 10 cm tall body now lies along y, resting on the table, contact map unchanged
@@ -71,6 +71,33 @@ def test_export_a_variant_stood_on_its_end(graff_main, tmp_path: Path, block: Ob
     assert tipped.metadata["variant_of"] == "block"
     rc, _, err = graff_main("objects", "export", str(folder), str(tmp_path / "x"), "--tilt", "90")
     assert rc != 0 and "--rename" in err and len(err.strip().splitlines()) == 1
+
+
+def test_export_a_variant_tipped_about_y(graff_main, tmp_path: Path, block: ObjectAsset) -> None:
+    folder = block.save(tmp_path / "block")
+    rc, _, _ = graff_main(
+        "objects", "export", str(folder), str(tmp_path / "up"), "--rename", "up",
+        "--tilt", "90", "--tilt-axis", "y",
+    )  # fmt: skip
+    assert rc == 0
+    tipped = ObjectAsset.load(tmp_path / "up")
+    # about y, the x extent and the height trade places
+    np.testing.assert_allclose(tipped.extents, block.extents[[2, 1, 0]], atol=1e-6)
+    assert tipped.metadata["tilt_axis"] == "y"
+    with pytest.raises(AssetError, match="tilt axis must be one of x, y"):
+        block.variant("bad", tilt_deg=90, tilt_axis="z")
+
+
+def test_a_variant_that_does_not_rest_as_posed_is_reported(
+    graff_main, tmp_path: Path, block: ObjectAsset
+) -> None:
+    folder = block.save(tmp_path / "block")
+    rc, out, err = graff_main(
+        "objects", "export", str(folder), str(tmp_path / "edge"), "--rename", "edge",
+        "--tilt", "45",
+    )  # fmt: skip
+    assert rc == 0 and out.strip() == str(tmp_path / "edge")  # written anyway
+    assert err.startswith("warning: edge does not rest as posed") and "tips" in err
 
 
 def test_show_writes_png(graff_main, tmp_path: Path, block: ObjectAsset) -> None:

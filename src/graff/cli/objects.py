@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from graff.io import write_json
+from graff.objects.asset import TILT_AXES
 from graff.objects.compare import compare_with_paper, format_row
 from graff.objects.mesh_import import DEFAULT_SIZE, import_mesh
 from graff.objects.registry import list_objects, resolve_object
@@ -72,8 +74,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="write an object as an asset folder",
         description=(
             "Write an object (mesh, contact map, collision pieces) as an asset folder; "
-            "--rename, --scale and --tilt write a variant of it (e.g. a tall object stood "
-            "on its end: --tilt 90)."
+            "--rename, --scale and --tilt write a variant of it (e.g. the flashlight, long "
+            "along x, stood on its end: --tilt 90 --tilt-axis y)."
         ),
     )
     export.add_argument("name", help=_SPEC_HELP)
@@ -87,8 +89,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=0.0,
         metavar="DEG",
-        help="tip the geometry by DEG about the object's x axis, then rest it on the table "
-        "(the pose is kept, not checked for stability)",
+        help="tip the geometry by DEG about the object's --tilt-axis, then rest it on the "
+        "table (the pose is kept, not checked for stability)",
+    )
+    export.add_argument(
+        "--tilt-axis",
+        choices=sorted(TILT_AXES),
+        default="x",
+        help="object-frame axis of --tilt",
     )
     add_contactdb_option(export)
     export.set_defaults(func=_export)
@@ -164,7 +172,20 @@ def _export(args: argparse.Namespace) -> int:
     if args.rename or args.scale is not None or args.tilt:
         if not args.rename:
             raise ValueError("a variant (--scale or --tilt) needs its own name: --rename NAME")
-        asset = asset.variant(args.rename, scale=args.scale, tilt_deg=args.tilt)
+        asset = asset.variant(
+            args.rename, scale=args.scale, tilt_deg=args.tilt, tilt_axis=args.tilt_axis
+        )
+    if args.tilt:
+        from graff.sim.rest import rest_drift
+
+        drift = rest_drift(asset)
+        if not drift.rests:
+            print(
+                f"warning: {asset.name} does not rest as posed: left alone on the table it "
+                f"tips {drift.tilt_deg:.0f} degrees and slides {100 * drift.shift_m:.1f} cm "
+                "in a second (written anyway; try another --tilt)",
+                file=sys.stderr,
+            )
     print(asset.save(args.dir))
     return 0
 

@@ -44,6 +44,8 @@ the authors' range for most ContactDB objects."""
 
 Split = Literal["seen", "novel"]
 SPLITS: tuple[str, ...] = ("seen", "novel")
+TILT_AXES: dict[str, tuple[float, float, float]] = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0)}
+"""Object-frame axes a variant's geometry may be tipped about (:meth:`ObjectAsset.variant`)."""
 
 
 class AssetError(ValueError):
@@ -193,17 +195,25 @@ class ObjectAsset:
             "yaw_range_deg": list(self.yaw_range_deg),
         }
 
-    def variant(self, name: str, scale: float | None = None, tilt_deg: float = 0.0) -> ObjectAsset:
+    def variant(
+        self, name: str, scale: float | None = None, tilt_deg: float = 0.0, tilt_axis: str = "x"
+    ) -> ObjectAsset:
         """A copy named ``name``: another simulated ``scale``, and/or the geometry tipped by
-        ``tilt_deg`` about the object's x axis (90: a lying object stands on its end), then
-        put back at rest (lowest point at z = 0, footprint centred). The contact map and the
-        functional mask follow their vertices. Whether the new pose rests stably on the table
-        is for the simulation to show: the rest pose is kept, not searched for."""
+        ``tilt_deg`` about the object's ``tilt_axis`` (``x`` or ``y``; 90 about the axis
+        across a lying object's length stands it on its end), then put back at rest (lowest
+        point at z = 0, footprint centred). The contact map and the functional mask follow
+        their vertices. Whether the new pose rests stably on the table is for the simulation
+        to show: the rest pose is kept, not searched for."""
         if scale is not None and not scale > 0:
             raise AssetError(f"object {self.name!r}: scale must be positive, got {scale}")
         if not np.isfinite(tilt_deg):
             raise AssetError(f"object {self.name!r}: tilt must be finite, got {tilt_deg}")
-        transform = trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0])
+        if tilt_axis not in TILT_AXES:
+            allowed = ", ".join(TILT_AXES)
+            raise AssetError(f"object {self.name!r}: tilt axis must be one of {allowed}")
+        transform = trimesh.transformations.rotation_matrix(
+            np.radians(tilt_deg), TILT_AXES[tilt_axis]
+        )
         visual = self.visual.copy()
         visual.apply_transform(transform)
         pieces = [piece.copy() for piece in self.pieces]
@@ -212,7 +222,12 @@ class ObjectAsset:
         offset = rest_offset(np.vstack([piece.vertices for piece in pieces]))
         for mesh in (visual, *pieces):
             mesh.apply_translation(offset)
-        metadata = {**self.metadata, "variant_of": self.name, "tilt_deg": float(tilt_deg)}
+        metadata = {
+            **self.metadata,
+            "variant_of": self.name,
+            "tilt_deg": float(tilt_deg),
+            "tilt_axis": tilt_axis,
+        }
         return ObjectAsset(
             name=name, category=self.category, split=self.split, visual=visual, pieces=pieces,
             contact=self.contact, functional=self.functional, mass=self.mass,

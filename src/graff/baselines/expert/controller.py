@@ -12,7 +12,12 @@ import numpy as np
 
 from graff.baselines.expert.config import ARM_JOINTS, ExpertConfig, Phase
 from graff.baselines.expert.ik import _ArmIK
-from graff.baselines.expert.planning import GraspPlan, HandGeometry, grasp_candidates
+from graff.baselines.expert.planning import (
+    GraspPlan,
+    HandGeometry,
+    grasp_candidates,
+    object_vertices,
+)
 from graff.sim import entities, task
 from graff.sim.rollout import rollout
 
@@ -38,6 +43,10 @@ def plan_status(candidates: list[GraspPlan], rehearsed: GraspPlan | None, rehear
     if not any(c.feasible for c in candidates):
         return "infeasible"
     return "unrehearsed" if rehearsals == 0 else "none_held"
+
+
+APPROACH_CHECKS = 12
+"""Poses along the straight approach checked for an open fingertip sweeping into the object."""
 
 
 def _smoothstep(x: float) -> float:
@@ -68,6 +77,7 @@ class ScriptedExpert:
         self._hand: HandGeometry | None = None
         self._rehearsal: tuple[mujoco.MjModel, Any, ScriptedExpert] | None = None
         self._step = 0
+        self._q_via: np.ndarray | None = None
         self.plan_status: str | None = None
         """How this episode's grasp was chosen (:data:`PLAN_STATUSES`; None: given to reset)."""
 
@@ -104,10 +114,35 @@ class ScriptedExpert:
         self._q_pregrasp = self._ik.solve(
             qpos, self._q_start, plan.point, plan.pregrasp, plan.rotation, 100
         )
+        self._q_via = self._rise_over(base, plan, qpos)
         self._q_cmd = self._q_start.copy()
         self._q_ik = self._q_pregrasp.copy()
         self._carried = 0.0
         self._ctrl_start = base.data.ctrl.copy()
+
+    def _rise_over(self, base: GraspEnv, plan: GraspPlan, qpos: np.ndarray) -> np.ndarray | None:
+        """Arm joints of a via pose straight above the start, high enough for the open
+        fingertips to clear the object's top by ``clearance`` (and at least as high as the
+        pre-grasp), when the straight approach would sweep an open fingertip into the object
+        (over a tall object); None when it would not. The approach then passes through it."""
+        assert self._ik is not None and self._hand is not None
+        hand, clearance = self._hand, self.config.clearance
+        world = object_vertices(base)
+        palm, rotation = self._ik.forward(qpos, self._q_start)
+        for s in np.linspace(0.0, 1.0, APPROACH_CHECKS):
+            at, turned = self._ik.forward(qpos, (1 - s) * self._q_start + s * self._q_pregrasp)
+            tips = at + hand.tips[:4] @ turned.T
+            gaps = np.linalg.norm(world[None] - tips[:, None], axis=2) - hand.radii[:4, None]
+            if gaps.min() < clearance:
+                break
+        else:
+            return None
+        tips = palm + hand.tips[:4] @ rotation.T
+        lowest_tip = float((tips[:, 2] - hand.radii[:4]).min())
+        start = palm + rotation @ plan.point
+        via = start.copy()
+        via[2] = max(start[2] + world[:, 2].max() + clearance - lowest_tip, plan.pregrasp[2])
+        return self._ik.solve(qpos, self._q_start, plan.point, via, rotation, 100)
 
     def _rehearsal_order(self, candidates: list[GraspPlan]) -> list[GraspPlan]:
         """The best ``rehearsals`` palm-down candidates, then the best of each roll in turn."""
@@ -251,8 +286,17 @@ class ScriptedExpert:
             - self._thumb_progress(plan.thumb_stop)
         )
         if self.phase is Phase.APPROACH:
-            s = _ramp(t, cfg.approach_steps)
-            self._q_cmd = (1 - s) * self._q_start + s * self._q_pregrasp
+            if self._q_via is None:
+                s = _ramp(t, cfg.approach_steps)
+                self._q_cmd = (1 - s) * self._q_start + s * self._q_pregrasp
+            else:  # up first, then over: each leg half the approach
+                half = cfg.approach_steps // 2
+                if t < half:
+                    s = _ramp(t, half)
+                    self._q_cmd = (1 - s) * self._q_start + s * self._q_via
+                else:
+                    s = _ramp(t - half, cfg.approach_steps - half)
+                    self._q_cmd = (1 - s) * self._q_via + s * self._q_pregrasp
         else:
             s = _ramp(t - cfg.approach_steps, cfg.descend_steps)
             target = (1 - s) * plan.pregrasp + s * plan.grasp

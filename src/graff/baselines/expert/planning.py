@@ -114,7 +114,7 @@ def planning_vertices(mesh: trimesh.Trimesh, scale: float) -> np.ndarray:
     return vertices[::stride]
 
 
-def _object_vertices(base: Any) -> np.ndarray:
+def object_vertices(base: Any) -> np.ndarray:
     """World positions of the :func:`planning_vertices` of the object."""
     position, orientation = base.object_pose()
     return planning_vertices(base.asset.visual, base.object_scale) @ orientation.T + position
@@ -135,7 +135,7 @@ def grasp_candidates(env: Any, config: ExpertConfig, hand: HandGeometry) -> list
     base = env.unwrapped
     points = base.affordance_points()
     centroid = points.mean(axis=0)
-    world = _object_vertices(base)
+    world = object_vertices(base)
     com = base.data.xipos[base.model.body(entities.OBJECT_BODY).id]
     preferred = _handle_yaw(points, config.elongation)
     centres = np.vstack([centroid, points])
