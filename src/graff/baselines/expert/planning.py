@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,20 +99,29 @@ def palm_rotation(yaw: float, roll: float = 0.0) -> np.ndarray:
     return _rotation_about_z(yaw) @ NEUTRAL_PALM @ _rotation_about_z(roll)
 
 
+_PLANNING_VERTICES: weakref.WeakKeyDictionary[trimesh.Trimesh, dict[float, np.ndarray]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
 def planning_vertices(mesh: trimesh.Trimesh, scale: float) -> np.ndarray:
     """Object-frame points (simulated scale) the planner sees: the mesh's vertices, after
     splitting any edge longer than :data:`PLAN_EDGE` (a coarse mesh, such as an 8-vertex
     box, would otherwise show the planner its corners only), then an even subsample of at
-    most :data:`MAX_VERTICES`."""
-    if mesh.edges_unique_length.max() * scale > PLAN_EDGE:
-        vertices, _ = trimesh.remesh.subdivide_to_size(
-            mesh.vertices, mesh.faces, PLAN_EDGE / scale, max_iter=20
-        )
-    else:
-        vertices = mesh.vertices
-    vertices = np.asarray(vertices) * scale
-    stride = max(1, len(vertices) // MAX_VERTICES)
-    return vertices[::stride]
+    most :data:`MAX_VERTICES`. Computed once per mesh and scale (read-only)."""
+    cached = _PLANNING_VERTICES.setdefault(mesh, {})
+    if scale not in cached:
+        if mesh.edges_unique_length.max() * scale > PLAN_EDGE:
+            vertices, _ = trimesh.remesh.subdivide_to_size(
+                mesh.vertices, mesh.faces, PLAN_EDGE / scale, max_iter=20
+            )
+        else:
+            vertices = mesh.vertices
+        vertices = np.asarray(vertices) * scale
+        points = vertices[:: max(1, len(vertices) // MAX_VERTICES)].copy()
+        points.setflags(write=False)
+        cached[scale] = points
+    return cached[scale]
 
 
 def object_vertices(base: Any) -> np.ndarray:
