@@ -180,9 +180,9 @@ def _episode(env: gym.Env, expert: ScriptedExpert, seed: int, yaw: float, plan=N
 
 
 def test_rehearsal_finds_a_grasp_the_ranking_misses() -> None:
-    # The mug at 250 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
+    # The mug at 180 degrees: the best-ranked grasp loses the mug; a rehearsed one holds it.
     env = gym.make("graff/Grasp-v0", object="mug")
-    yaw = 250.0
+    yaw = 180.0
     untried, _ = _episode(env, ScriptedExpert(env, ExpertConfig(rehearsals=0)), 4, yaw)
     expert = ScriptedExpert(env)
     rehearsed, _ = _episode(env, expert, 4, yaw)
@@ -253,10 +253,10 @@ def test_rolled_grasps_approach_along_the_palm_normal() -> None:
 
 
 def test_a_rolled_palm_takes_a_handle_no_palm_down_grasp_holds() -> None:
-    # The mug at 236 degrees: its body lies under the ring and little fingers of every
-    # palm-down grasp the arm reaches; rolled 0.35 rad, the hand takes the handle.
+    # The mug at 192 degrees: none of the three best palm-down grasps holds it; rolled
+    # 0.35 rad, one does.
     env = gym.make("graff/Grasp-v0", object="mug")
-    yaw = 236.0
+    yaw = 192.0
     down, _ = _episode(env, ScriptedExpert(env, ExpertConfig(rehearsals=3, rolls=(0.0,))), 0, yaw)
     expert = ScriptedExpert(env, ExpertConfig(rehearsals=3, rolls=(-0.35,)))
     rolled, _ = _episode(env, expert, 0, yaw)
