@@ -5,7 +5,9 @@ points from the environment (``env.unwrapped``) and grasps from above in five ph
 
 1. **approach**: the palm moves (joint-space interpolation to an inverse-kinematics
    solution) to a pre-grasp pose above the grasp, palm down, fingers and thumb pre-shaped to
-   point down on either side of the grasp centre;
+   point down on either side of the grasp centre; over an object whose top the straight
+   move would sweep an open fingertip into (a tall object), it first rises straight up
+   until the fingertips clear the top, then moves over;
 2. **descend**: the palm moves straight down until the tips skim the table (or the palm
    clears the object's top), then settles;
 3. **close**: fingertips and thumb tip sweep level towards each other across the object
