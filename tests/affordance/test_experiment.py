@@ -69,6 +69,17 @@ def test_training_views_are_shared_by_the_objects_unless_given(fake_stage) -> No
     assert rendered["seen"]["n_per_object"] == 7 and results["experiment"]["per_object"] == 7
 
 
+def test_threads_reach_training_and_are_recorded(fake_stage) -> None:
+    _, _, tmp = fake_stage
+    assert reproduce(Experiment(), tmp / "x", tmp / "r.json")["train_config"]["threads"] == 2
+    results = reproduce(Experiment(threads=1), tmp / "y", tmp / "r.json")
+    assert results["train_config"]["threads"] == 1 and results["experiment"]["threads"] == 1
+    from graff.affordance.train import TrainConfig
+
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        TrainConfig(threads=0)
+
+
 def test_contactdb_model_trains_on_the_scans_split_by_view(fake_stage) -> None:
     rendered, scored, tmp = fake_stage
     reproduce(Experiment(train_on="contactdb"), tmp / "x", tmp / "r.json")

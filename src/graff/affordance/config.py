@@ -91,8 +91,8 @@ class TrainConfig:
         if self.lr_schedule not in LR_SCHEDULES:
             allowed = ", ".join(LR_SCHEDULES)
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; allowed: {allowed}")
-        if self.batch_size < 1 or self.epochs < 1 or self.lr <= 0:
-            raise ValueError("batch_size and epochs must be >= 1 and lr > 0")
+        if self.batch_size < 1 or self.epochs < 1 or self.threads < 1 or self.lr <= 0:
+            raise ValueError("batch_size, epochs and threads must be >= 1 and lr > 0")
 
 
 PRESETS: dict[str, TrainConfig] = {
@@ -144,6 +144,8 @@ class Experiment:
         epochs: training epochs (None: the preset's).
         precision: ``auto``, ``fp32`` or ``bf16`` (see :class:`TrainConfig`); None: the
             preset's (``auto``).
+        threads: torch CPU threads of training (None: the preset's); fewer leave cores to
+            another job on the same machine.
         per_object: training-set samples per object (spread over its instances); None:
             1,200 views in all (``TRAIN_VIEWS``) shared equally by the objects, so a model
             trains as long on the 16 built-in categories as on the 12 ContactDB scans.
@@ -162,6 +164,7 @@ class Experiment:
     train_on: str = "builtin"
     epochs: int | None = None
     precision: str | None = None
+    threads: int | None = None
     per_object: int | None = None
     instances: int = 1
     split: str = "sample"

@@ -40,7 +40,12 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
     found, ``contactdb``.
     """
     out = Path(out_dir)
-    config = preset(experiment.preset, epochs=experiment.epochs, precision=experiment.precision)
+    config = preset(
+        experiment.preset,
+        epochs=experiment.epochs,
+        precision=experiment.precision,
+        threads=experiment.threads,
+    )
     size = config.model.image_size
     render: dict[str, Any] = {
         "seed": experiment.seed,
