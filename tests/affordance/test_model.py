@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import asdict, replace
 
 import numpy as np
@@ -124,10 +125,15 @@ def test_resumed_training_matches_an_uninterrupted_run(tiny_data, tiny_run, tmp_
         torch.testing.assert_close(resumed["model"][key], value, msg=key)
 
 
-def test_resume_with_another_configuration_is_refused(tiny_data, tiny_run):
+def test_resume_with_another_configuration_is_refused(tiny_data, tiny_run, tmp_path):
     other = replace(TINY_TRAIN, lr=0.5)
     with pytest.raises(ValueError, match="another configuration"):
         train(tiny_data, tiny_run, other, resume=True, progress=False)
+    # More epochs and another thread count (a speed setting) may change on resume.
+    shutil.copytree(tiny_run, tmp_path / "run")
+    longer = replace(TINY_TRAIN, epochs=TINY_TRAIN.epochs + 1, threads=2)
+    train(tiny_data, tmp_path / "run", longer, resume=True, progress=False)
+    assert load_checkpoint(tmp_path / "run" / "last.pt")["epoch"] == longer.epochs
 
 
 def test_checkpoint_of_another_architecture_is_a_clear_error(tmp_path):

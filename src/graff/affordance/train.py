@@ -291,10 +291,10 @@ def _restore(
     """Load a resume point into the model, optimiser and RNGs; returns the run state."""
     payload = load_checkpoint(path)
     saved = TrainConfig(**payload["train_config"])
-    if replace(saved, epochs=config.epochs) != config:
+    if replace(saved, epochs=config.epochs, threads=config.threads) != config:
         raise ValueError(
-            f"{path}: the run was started with another configuration; only --epochs may "
-            "change on --resume"
+            f"{path}: the run was started with another configuration; only --epochs and "
+            "--threads may change on --resume"
         )
     model.load_state_dict(payload["model"])
     optimiser.load_state_dict(payload["optimiser"])
