@@ -23,8 +23,8 @@ TRAIN_FIELDS = (
 )  # fmt: skip
 """Stage I ``TrainConfig`` fields ``graff affordance train`` offers as options."""
 EXPERIMENT_FIELDS = (
-    "train_on", "epochs", "precision", "threads", "per_object", "instances", "split", "eval_per_object",
-    "eval_instances", "workers", "seed",
+    "train_on", "epochs", "precision", "threads", "per_object", "instances", "split",
+    "eval_per_object", "eval_instances", "workers", "seed",
 )  # fmt: skip
 """``Experiment`` fields ``graff affordance reproduce`` offers as options."""
 
