@@ -15,7 +15,8 @@ resume; the run folder's files hold the resolved one. A run folder holds::
 
 Checkpoints are written atomically after every epoch; ``resume=True`` continues from
 ``last.pt`` with the same random streams, so an interrupted run ends where an uninterrupted
-one would.
+one would. Only ``epochs`` and ``threads`` may change on resume; another thread count can
+change the weights' last bits (the order of floating-point sums), not the random streams.
 """
 
 from __future__ import annotations
