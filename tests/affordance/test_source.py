@@ -113,3 +113,28 @@ def test_env_options_select_the_predicted_source(tiny_run):
         assert surface_distance(unwrapped.asset.visual, unwrapped.tracker.local).max() < 0.01
     finally:
         env.close()
+
+
+def test_train_with_predicted_affordances_records_them_in_the_run(tiny_run, tmp_path):
+    """``graff train --affordance-source predicted``: the paper's y_t = G(x_t) in training."""
+    from graff.cli import main
+    from graff.io import read_json
+
+    checkpoint = str(tiny_run / "best.pt")
+    out = tmp_path / "run"
+    args = ["train", "--preset", "smoke", "--objects", "mug", "--out", str(out), "--no-progress",
+            "--affordance-source", "predicted", "--affordance-checkpoint", checkpoint]  # fmt: skip
+    assert main(args) == 0
+    options = read_json(out / "config.json", "run config")["env_options"]
+    assert options["affordance_source"] == "predicted"
+    assert options["affordance_checkpoint"] == checkpoint
+
+
+def test_train_with_predicted_affordances_needs_a_checkpoint(tmp_path, capsys):
+    from graff.cli import main
+
+    out = tmp_path / "run"
+    args = ["train", "--preset", "smoke", "--out", str(out), "--affordance-source", "predicted"]
+    assert main(args) == 2
+    assert "affordance_source='predicted' needs affordance_checkpoint" in capsys.readouterr().err
+    assert not out.exists()

@@ -7,7 +7,7 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from graff.cli.evaluate import add_workers_option
+from graff.cli.evaluate import add_affordance_options, add_workers_option, affordance_options
 from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_task_options, task_options
 from graff.policy.config import (
@@ -80,6 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         },
     )  # fmt: skip
     add_task_options(parser)
+    add_affordance_options(parser)
     ppo = parser.add_argument_group("PPO hyperparameters (unset: the preset's)")
     add_config_options(
         ppo, PPOConfig, PPO_FIELDS, prefix="ppo_", flags=PPO_FLAGS,
@@ -293,7 +294,11 @@ def _train(args: argparse.Namespace) -> int:
             objects=tuple(args.objects),
             obs=None if args.obs is None else tuple(args.obs),
             seed=args.seed,
-            env={**({"noise": "paper"} if args.noise else {}), **task_options(args)},
+            env={
+                **({"noise": "paper"} if args.noise else {}),
+                **task_options(args),
+                **affordance_options(args),
+            },
             **overrides(args, TrainConfig, CURRICULUM_FIELDS),
             **{f"ppo_{name}": value for name, value in given.items()},
         )
