@@ -138,3 +138,7 @@ def test_train_with_predicted_affordances_needs_a_checkpoint(tmp_path, capsys):
     assert main(args) == 2
     assert "affordance_source='predicted' needs affordance_checkpoint" in capsys.readouterr().err
     assert not out.exists()
+    missing = str(tmp_path / "missing.pt")
+    assert main([*args, "--affordance-checkpoint", missing]) == 2
+    assert f"{missing}: checkpoint not found" in capsys.readouterr().err
+    assert not out.exists()
