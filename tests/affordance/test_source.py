@@ -142,3 +142,16 @@ def test_train_with_predicted_affordances_needs_a_checkpoint(tmp_path, capsys):
     assert main([*args, "--affordance-checkpoint", missing]) == 2
     assert f"{missing}: checkpoint not found" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_envs_of_one_process_share_the_stage_one_network(tiny_run):
+    """Each env's PredictedSource keeps its own renderers, but loads the checkpoint once."""
+    checkpoint = tiny_run / "best.pt"
+    first, second = PredictedSource(checkpoint, 20), PredictedSource(str(checkpoint), 20)
+    try:
+        assert first.predictor is second.predictor
+        assert first.render_size == second.render_size
+        assert PredictedSource(checkpoint, 20, threshold=0.7).predictor is not first.predictor
+    finally:
+        first.close()
+        second.close()

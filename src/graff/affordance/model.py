@@ -95,7 +95,12 @@ def load_checkpoint(path: str | Path) -> dict:
 
 def load_model(path: str | Path) -> tuple[nn.Module, ModelConfig]:
     """The network of a checkpoint (eval mode) and its architecture."""
-    payload = load_checkpoint(path)
+    return model_from_checkpoint(load_checkpoint(path), path)
+
+
+def model_from_checkpoint(payload: dict, path: str | Path) -> tuple[nn.Module, ModelConfig]:
+    """The network (eval mode) and architecture of a loaded checkpoint ``payload`` read
+    from ``path`` (named in errors)."""
     config = ModelConfig(**payload["model_config"])
     # Weights come from the checkpoint: never download pretrained ones here.
     model = build_model(ModelConfig(**{**asdict(config), "encoder_weights": None}))
@@ -126,7 +131,10 @@ class Predictor:
     """Affordance masks from RGB crops, with a trained checkpoint."""
 
     def __init__(self, checkpoint: str | Path, threshold: float = 0.5) -> None:
-        self.model, self.config = load_model(checkpoint)
+        payload = load_checkpoint(checkpoint)
+        self.model, self.config = model_from_checkpoint(payload, checkpoint)
+        self.render_config: dict = payload.get("render_config", {})
+        """How the training images were rendered (``render_size``, ``crop_margin``)."""
         self.threshold = threshold
 
     def predict(self, images: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from graff.affordance.model import Predictor, load_checkpoint
+from graff.affordance.model import Predictor
 from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, render_object_view
 from graff.sim import entities
 from graff.sim.affordance_points import ResetScene, farthest_point_sampling
@@ -74,6 +74,21 @@ def mask_to_object_points(
     return (chosen - object_position) @ object_rotation
 
 
+_PREDICTORS: dict[tuple[str, int, float], Predictor] = {}
+
+
+def shared_predictor(checkpoint: str | Path, threshold: float = 0.5) -> Predictor:
+    """One :class:`Predictor` per checkpoint file (as it is on disk) and threshold in this
+    process: the envs a process steps share the network instead of each loading it."""
+    path = Path(checkpoint)
+    if not path.is_file():
+        return Predictor(checkpoint, threshold)  # raises its one-line error
+    key = (str(path.resolve()), path.stat().st_mtime_ns, threshold)
+    if key not in _PREDICTORS:
+        _PREDICTORS[key] = Predictor(checkpoint, threshold)
+    return _PREDICTORS[key]
+
+
 class PredictedSource:
     """Affordance points predicted from the first egocentric frame (``points_at_reset``).
 
@@ -86,8 +101,8 @@ class PredictedSource:
     def __init__(self, checkpoint: str | Path | None, num_points: int, threshold: float = 0.5):
         if checkpoint is None:
             raise ValueError("affordance_source='predicted' needs affordance_checkpoint")
-        self.predictor = Predictor(checkpoint, threshold)
-        render = load_checkpoint(checkpoint).get("render_config", {})
+        self.predictor = shared_predictor(checkpoint, threshold)
+        render = self.predictor.render_config
         self.render_size = int(render.get("render_size", DEFAULT_RENDER_SIZE))
         self.crop_margin = float(render.get("crop_margin", CROP_MARGIN))
         self.num_points = num_points
