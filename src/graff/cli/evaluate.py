@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from graff.cli.options import add_config_options, overrides
-from graff.cli.sim import add_task_options, task_options
+from graff.cli.sim import add_affordance_options, add_task_options, affordance_options, task_options
 from graff.evaluation import metrics
 from graff.evaluation.journal import EpisodeJournal, journal_path
 
@@ -281,31 +281,6 @@ def _eval_options(trained: dict[str, Any], args: argparse.Namespace) -> dict[str
         options["noise"] = "paper"
     options.update(affordance_options(args))
     options.update(task_options(args))
-    return options
-
-
-def add_affordance_options(parser: argparse.ArgumentParser) -> None:
-    """``--affordance-source`` and ``--affordance-checkpoint``: where the affordance points
-    come from (unset: the env's default, or a trained policy's own)."""
-    from graff.sim.config import AFFORDANCE_SOURCES
-
-    parser.add_argument(
-        "--affordance-source",
-        choices=AFFORDANCE_SOURCES,
-        help="ground_truth (the contact map), predicted (Stage I, with "
-        "--affordance-checkpoint) or surface (anywhere on the object: for objects "
-        "without a contact map)",
-    )
-    parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
-
-
-def affordance_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The env options :func:`add_affordance_options`' flags set."""
-    options: dict[str, Any] = {}
-    if args.affordance_source:
-        options["affordance_source"] = args.affordance_source
-    if args.affordance_checkpoint:
-        options["affordance_checkpoint"] = args.affordance_checkpoint
     return options
 
 

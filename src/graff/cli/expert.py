@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from graff.baselines.expert import ExpertConfig, ScriptedExpert
-from graff.cli.evaluate import add_affordance_options, add_protocol_options, add_workers_option
+from graff.cli.evaluate import add_protocol_options, add_workers_option
 from graff.cli.options import add_config_options, overrides
-from graff.cli.sim import add_task_options, task_options
+from graff.cli.sim import add_affordance_options, add_task_options, affordance_options, task_options
 
 if TYPE_CHECKING:
     from graff.evaluation.protocol import EvalConfig
@@ -127,7 +127,7 @@ def _bank(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from graff.cli.evaluate import affordance_options, eval_config, open_journal, print_table
+    from graff.cli.evaluate import eval_config, open_journal, print_table
     from graff.evaluation.protocol import evaluate, write_results
 
     if args.video_episodes < 1:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from graff.cli.options import add_config_options, overrides
 
@@ -63,6 +64,31 @@ def task_options(args: argparse.Namespace) -> dict:
     from graff.sim.config import EnvConfig
 
     return overrides(args, EnvConfig, TASK_FIELDS)
+
+
+def add_affordance_options(parser: argparse.ArgumentParser) -> None:
+    """``--affordance-source`` and ``--affordance-checkpoint``: where the affordance points
+    come from (unset: the env's default, or a trained policy's own)."""
+    from graff.sim.config import AFFORDANCE_SOURCES
+
+    parser.add_argument(
+        "--affordance-source",
+        choices=AFFORDANCE_SOURCES,
+        help="ground_truth (the contact map), predicted (Stage I, with "
+        "--affordance-checkpoint) or surface (anywhere on the object: for objects "
+        "without a contact map)",
+    )
+    parser.add_argument("--affordance-checkpoint", help="Stage I checkpoint for 'predicted'")
+
+
+def affordance_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The env options :func:`add_affordance_options`' flags set."""
+    options: dict[str, Any] = {}
+    if args.affordance_source:
+        options["affordance_source"] = args.affordance_source
+    if args.affordance_checkpoint:
+        options["affordance_checkpoint"] = args.affordance_checkpoint
+    return options
 
 
 ENV_FIELDS = ("object", "prior", "obs", "mass", "scale")

@@ -7,9 +7,9 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from graff.cli.evaluate import add_affordance_options, add_workers_option, affordance_options
+from graff.cli.evaluate import add_workers_option
 from graff.cli.options import add_config_options, overrides
-from graff.cli.sim import add_task_options, task_options
+from graff.cli.sim import add_affordance_options, add_task_options, affordance_options, task_options
 from graff.policy.config import (
     DEFAULT_PRESET,
     NETWORKS,
