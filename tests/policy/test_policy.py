@@ -421,3 +421,34 @@ def test_the_update_gets_its_own_threads_and_the_rollout_gets_its_back(tmp_path,
     train(config, tmp_path / "run", progress=False)
     assert seen == [2, 2, 2]  # three updates of 64 steps
     assert torch.get_num_threads() == 1
+
+
+def test_a_run_packed_for_resume_holds_only_what_a_resume_needs(smoke_run, tmp_path):
+    from graff.cli import main
+    from graff.policy.train import pack_for_resume
+
+    out = tmp_path / "packed"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "step_000000000064.zip").write_bytes(b"an older pack's checkpoint")
+    assert main(["export", str(smoke_run), "--out", str(out), "--for-resume"]) == 0
+    model, state = latest_checkpoint(out)
+    assert model.read_bytes() == latest_checkpoint(smoke_run)[0].read_bytes()
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == sorted(
+        ["latest.json", model.name, state.name]
+    )  # the older checkpoint is gone, so a committed pack does not grow
+    for name in ("config.json", "training.json", "episodes.csv"):
+        assert (out / name).read_bytes() == (smoke_run / name).read_bytes()
+    assert not (out / "tb").exists() and not (out / "model.zip").exists()
+    with pytest.raises(ValueError, match="a folder other than the run's"):
+        pack_for_resume(smoke_run, smoke_run)
+    with pytest.raises(FileNotFoundError, match="is this a graff run directory"):
+        pack_for_resume(tmp_path / "nothing", tmp_path / "elsewhere")
+
+
+def test_a_packed_run_resumes_where_it_stopped(smoke_run, tmp_path):
+    from graff.policy.train import pack_for_resume
+
+    packed = pack_for_resume(smoke_run, tmp_path / "packed")
+    step = json.loads((packed / "checkpoints" / "latest.json").read_text())["step"]
+    resumed = resume(packed, progress=False, total_steps=step + 64)
+    assert PPO.load(resumed, device="cpu").num_timesteps > step

@@ -103,8 +103,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Write the policy as tensors and arrays (network.json, weights.pt, "
             "normalizer.npz: no pickle, safe to load from anyone) with config.json, "
             "training.json and policy.json to OUT; graff evaluate OUT then evaluates it as "
-            "it would the run. --convert-legacy FOLDER rewrites a policy folder of the old "
-            "pickled format (model.zip, normalizer.pkl) in place."
+            "it would the run. --for-resume instead copies what graff train --resume needs "
+            "(config, episode log, start-state bank, newest checkpoint) to OUT, to commit a "
+            "long run and continue it elsewhere. --convert-legacy FOLDER rewrites a policy "
+            "folder of the old pickled format (model.zip, normalizer.pkl) in place."
         ),
     )
     export.add_argument("run", type=Path, nargs="?", metavar="RUN")
@@ -120,6 +122,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument(
         "--evaluation", type=Path, default=None, help="results.json to ship beside it"
     )
+    export.add_argument(
+        "--for-resume", action="store_true",
+        help="copy what a resume needs (newest checkpoint, not the policy) to OUT",
+    )  # fmt: skip
     export.set_defaults(func=_export)
 
     curve = subparsers.add_parser(
@@ -259,6 +265,14 @@ def _export(args: argparse.Namespace) -> int:
         return 0
     if args.run is None or args.out is None:
         raise ValueError("give RUN --out FOLDER, or --convert-legacy FOLDER")
+    if args.for_resume:
+        if args.checkpoint is not None or args.evaluation is not None:
+            raise ValueError("--for-resume takes no --checkpoint or --evaluation")
+        from graff.policy.train import pack_for_resume
+
+        out = pack_for_resume(args.run, args.out)
+        print(f"packed {out}; continue with: graff train --resume {out}")
+        return 0
     print(f"exported to {export_policy(args.run, args.out, args.checkpoint, args.evaluation)}")
     return 0
 

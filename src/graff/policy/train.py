@@ -24,8 +24,10 @@ import csv
 import logging
 import pickle
 import random
+import shutil
 import time
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, SupportsFloat, cast
 
@@ -386,6 +388,39 @@ def latest_checkpoint(run: Path) -> tuple[Path, Path] | None:
     if not (model.is_file() and state.is_file()):
         raise FileNotFoundError(f"{pointer}: points at missing checkpoint files {stem}.*")
     return model, state
+
+
+RESUME_FILES = ("config.json", "training.json", "episodes.csv", "start_states.npz")
+"""A run's files that a resume reads (besides its newest checkpoint), copied when present."""
+
+
+def pack_for_resume(run: str | Path, out: str | Path) -> Path:
+    """Copy what ``resume`` needs from ``run`` to ``out`` (its config, clock, episode log,
+    start-state bank, ``evaluations/`` and newest checkpoint, not TensorBoard logs or older
+    checkpoints), so a long run can be committed and continued on another machine with
+    ``graff train --resume OUT``. Older checkpoints of an earlier pack in ``out`` are removed."""
+    run, out = Path(run), Path(out)
+    if out.resolve() == run.resolve():
+        raise ValueError(f"{out}: pack to a folder other than the run's")
+    read_json(run / "config.json", "run config (is this a graff run directory?)")
+    found = latest_checkpoint(run)
+    if found is None:
+        raise FileNotFoundError(f"{run}: no checkpoint yet; nothing a resume could start from")
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    for source in found:
+        atomic_write(out / "checkpoints" / source.name, partial(shutil.copyfile, source))
+    for name in RESUME_FILES:
+        if (run / name).is_file():
+            atomic_write(out / name, partial(shutil.copyfile, run / name))
+    if (run / "evaluations").is_dir():
+        shutil.copytree(run / "evaluations", out / "evaluations", dirs_exist_ok=True)
+    pointer = run / "checkpoints" / "latest.json"
+    write_json(out / "checkpoints" / "latest.json", read_json(pointer, "checkpoint pointer"))
+    keep = {source.name for source in found}
+    for stale in (out / "checkpoints").glob("step_*"):
+        if stale.name not in keep:
+            stale.unlink()
+    return out
 
 
 # ----------------------------------------------------------------------- train
