@@ -112,6 +112,14 @@ def test_bf16_training_follows_the_fp32_run_closely(tiny_data, tiny_run, tmp_pat
         replace(TINY_TRAIN, precision="fp16")
 
 
+def test_same_seed_and_threads_train_bit_identical_weights(tiny_data, tiny_run, tmp_path):
+    train(tiny_data, tmp_path / "again", TINY_TRAIN, progress=False)
+    again = load_checkpoint(tmp_path / "again" / "last.pt")["model"]
+    first = load_checkpoint(tiny_run / "last.pt")["model"]
+    assert again.keys() == first.keys()
+    assert all(torch.equal(again[key], value) for key, value in first.items())
+
+
 def test_resumed_training_matches_an_uninterrupted_run(tiny_data, tiny_run, tmp_path):
     short = replace(TINY_TRAIN, epochs=2)
     train(tiny_data, tmp_path / "run", short, progress=False)
@@ -122,18 +130,21 @@ def test_resumed_training_matches_an_uninterrupted_run(tiny_data, tiny_run, tmp_
     straight = load_checkpoint(tiny_run / "last.pt")
     assert resumed["epoch"] == straight["epoch"] == TINY_TRAIN.epochs
     for key, value in straight["model"].items():
-        torch.testing.assert_close(resumed["model"][key], value, msg=key)
+        assert torch.equal(resumed["model"][key], value), key
 
 
-def test_resume_with_another_configuration_is_refused(tiny_data, tiny_run, tmp_path):
+def test_resume_with_another_configuration_is_refused(tiny_data, tiny_run, tmp_path, caplog):
     other = replace(TINY_TRAIN, lr=0.5)
     with pytest.raises(ValueError, match="another configuration"):
         train(tiny_data, tiny_run, other, resume=True, progress=False)
-    # More epochs and another thread count (a speed setting) may change on resume.
+    # More epochs and another thread count (a speed setting) may change on resume; the
+    # thread count changes the order of sums, so that is said.
     shutil.copytree(tiny_run, tmp_path / "run")
     longer = replace(TINY_TRAIN, epochs=TINY_TRAIN.epochs + 1, threads=2)
-    train(tiny_data, tmp_path / "run", longer, resume=True, progress=False)
+    with caplog.at_level("WARNING", logger="graff.affordance.train"):
+        train(tiny_data, tmp_path / "run", longer, resume=True, progress=False)
     assert load_checkpoint(tmp_path / "run" / "last.pt")["epoch"] == longer.epochs
+    assert "resuming with 2 threads, started with 1" in caplog.text
 
 
 def test_checkpoint_of_another_architecture_is_a_clear_error(tmp_path):

@@ -297,6 +297,12 @@ def _restore(
             f"{path}: the run was started with another configuration; only --epochs and "
             "--threads may change on --resume"
         )
+    if saved.threads != config.threads:
+        logger.warning(
+            "resuming with %d threads, started with %d: the weights (and IoU) will differ "
+            "slightly from an uninterrupted run, whose sums are ordered by its thread count",
+            config.threads, saved.threads,
+        )  # fmt: skip
     model.load_state_dict(payload["model"])
     optimiser.load_state_dict(payload["optimiser"])
     generator.set_state(payload["generator"])
