@@ -452,3 +452,18 @@ def test_a_packed_run_resumes_where_it_stopped(smoke_run, tmp_path):
     step = json.loads((packed / "checkpoints" / "latest.json").read_text())["step"]
     resumed = resume(packed, progress=False, total_steps=step + 64)
     assert PPO.load(resumed, device="cpu").num_timesteps > step
+
+
+def test_a_linear_learning_rate_falls_to_zero_by_the_last_step(tmp_path):
+    from graff.policy.train import learning_rate
+
+    config = _smoke(ppo_lr_schedule="linear", ppo_learning_rate=1e-3)
+    schedule = learning_rate(config.ppo)
+    assert callable(schedule) and schedule(1.0) == 1e-3 and schedule(0.25) == pytest.approx(2.5e-4)
+    # SB3 sets the rate before each update from the progress left: the last one is at 0.
+    model = PPO.load(train(config, tmp_path / "run", progress=False), device="cpu")
+    assert model.policy.optimizer.param_groups[0]["lr"] == 0.0
+    constant = PPO.load(train(_smoke(), tmp_path / "constant", progress=False), device="cpu")
+    assert constant.policy.optimizer.param_groups[0]["lr"] == _smoke().ppo.learning_rate
+    with pytest.raises(TrainConfigError, match="unknown lr_schedule 'cosine'"):
+        _smoke(ppo_lr_schedule="cosine")

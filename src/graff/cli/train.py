@@ -12,6 +12,7 @@ from graff.cli.options import add_config_options, overrides
 from graff.cli.sim import add_affordance_options, add_task_options, affordance_options, task_options
 from graff.policy.config import (
     DEFAULT_PRESET,
+    LR_SCHEDULES,
     NETWORKS,
     PRESETS,
     VARIANTS,
@@ -26,8 +27,8 @@ CURRICULUM_FIELDS = (
 """``TrainConfig`` fields ``graff train`` offers as options (training-only departures from
 the standard start)."""
 PPO_FIELDS = (
-    "total_steps", "n_envs", "n_workers", "learning_rate", "ent_coef", "gamma", "gae_lambda",
-    "n_epochs", "vf_coef", "clip_range", "n_steps", "n_minibatches", "max_grad_norm",
+    "total_steps", "n_envs", "n_workers", "learning_rate", "lr_schedule", "ent_coef", "gamma",
+    "gae_lambda", "n_epochs", "vf_coef", "clip_range", "n_steps", "n_minibatches", "max_grad_norm",
     "checkpoint_every", "normalize_obs", "normalize_reward", "network", "net_width",
     "log_std_init", "use_sde", "sde_sample_freq", "torch_threads", "update_threads",
     "parallel", "inline_envs",
@@ -84,7 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ppo = parser.add_argument_group("PPO hyperparameters (unset: the preset's)")
     add_config_options(
         ppo, PPOConfig, PPO_FIELDS, prefix="ppo_", flags=PPO_FLAGS,
-        choices={"network": NETWORKS}, defaults="the preset's",
+        choices={"network": NETWORKS, "lr_schedule": LR_SCHEDULES}, defaults="the preset's",
     )  # fmt: skip
     parser.add_argument("--out", type=Path, help="run directory (new)")
     parser.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run")

@@ -30,6 +30,8 @@ separate actor and critic MLPs of ``net_width`` units, two layers each
 (:func:`graff.policy.network.policy_kwargs`)."""
 PARALLEL = ("processes", "inline", "threads")
 """How training steps its envs in parallel (:attr:`PPOConfig.parallel`)."""
+LR_SCHEDULES = ("constant", "linear")
+"""How the learning rate moves over a run (:attr:`PPOConfig.lr_schedule`)."""
 
 
 class TrainConfigError(ValueError):
@@ -57,6 +59,10 @@ class PPOConfig:
     """
 
     learning_rate: float = 5e-5
+    lr_schedule: str = "constant"
+    """``constant`` (the paper's), or ``linear``: from ``learning_rate`` down to zero at
+    ``total_steps`` (CleanRL's PPO default, annealing); with ``--init`` the decay spans the
+    new run's steps."""
     ent_coef: float = 0.001
     gamma: float = 0.99
     gae_lambda: float = 0.95
@@ -126,6 +132,10 @@ class PPOConfig:
             raise TrainConfigError(f"unknown network {self.network!r}; allowed: {allowed}")
         if not self.learning_rate > 0:
             raise TrainConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise TrainConfigError(
+                f"unknown lr_schedule {self.lr_schedule!r}; allowed: {', '.join(LR_SCHEDULES)}"
+            )
         if self.parallel not in PARALLEL:
             raise TrainConfigError(
                 f"unknown parallel {self.parallel!r}; allowed: {', '.join(PARALLEL)}"

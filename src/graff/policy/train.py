@@ -38,13 +38,13 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.utils import LinearSchedule, set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from graff.io import atomic_write, command_line, read_json, write_json
 from graff.io import versions as package_versions
 from graff.policy.agent import PolicyMismatchError, TrainedPolicy
-from graff.policy.config import TrainConfig, TrainConfigError, env_options
+from graff.policy.config import PPOConfig, TrainConfig, TrainConfigError, env_options
 from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import ThreadedVecEnv, WorkerPoolVecEnv
@@ -424,11 +424,18 @@ def pack_for_resume(run: str | Path, out: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------- train
+def learning_rate(ppo: PPOConfig) -> float | LinearSchedule:
+    """SB3's learning rate for a config: a number, or a schedule of the progress left."""
+    if ppo.lr_schedule == "linear":
+        return LinearSchedule(ppo.learning_rate, 0.0, 1.0)
+    return ppo.learning_rate
+
+
 def ppo_kwargs(config: TrainConfig, run: Path | None) -> dict[str, Any]:
     """Stable-Baselines3 ``PPO`` arguments for a config (TensorBoard logs under ``run/tb``)."""
     ppo = config.ppo
     return {
-        "learning_rate": ppo.learning_rate,
+        "learning_rate": learning_rate(ppo),
         "n_steps": ppo.n_steps,
         "batch_size": ppo.batch_size,
         "n_epochs": ppo.n_epochs,
