@@ -467,3 +467,44 @@ def test_a_linear_learning_rate_falls_to_zero_by_the_last_step(tmp_path):
     assert constant.policy.optimizer.param_groups[0]["lr"] == _smoke().ppo.learning_rate
     with pytest.raises(TrainConfigError, match="unknown lr_schedule 'cosine'"):
         _smoke(ppo_lr_schedule="cosine")
+
+
+def test_by_failure_sampling_weights_objects_by_their_recent_failures():
+    from graff.policy.config import FAILURE_WINDOW, object_weights
+
+    objects = ["easy", "hard", "new"]
+    weights = object_weights({"easy": [True] * 4, "hard": [False, True]}, objects)
+    # failure rates 0, 0.5 and 1 (no episode yet): half uniform, half by failure
+    assert weights == pytest.approx({"easy": 1 / 6, "hard": 1 / 6 + 1 / 6, "new": 1 / 6 + 1 / 3})
+    assert sum(weights.values()) == pytest.approx(1.0)
+    assert object_weights({n: [True] for n in objects}, objects) == {n: 1 / 3 for n in objects}
+    old_failures = [False] * 50 + [True] * FAILURE_WINDOW  # only the last window counts
+    assert object_weights({"easy": old_failures, "hard": [False]}, ["easy", "hard"]) == {
+        "easy": 0.25, "hard": 0.75,
+    }  # fmt: skip
+    with pytest.raises(TrainConfigError, match="unknown object_sampling 'hardest'"):
+        _smoke(object_sampling="hardest")
+
+
+def test_a_resumed_run_with_failure_sampling_continues_identically(tmp_path):
+    # As the test above: 50-step rollouts end where the 50-step episodes do, and the
+    # resumed run must rebuild each object's outcomes from its episode log.
+    config = TrainConfig.from_preset(
+        "smoke", objects=("mug", "apple"), obs=STATE, env={"max_episode_steps": 50},
+        ppo_n_envs=2, ppo_n_workers=1, ppo_n_steps=50, ppo_total_steps=300,
+        ppo_checkpoint_every=100, object_sampling="by_failure",
+    )  # fmt: skip
+    whole = train(config, tmp_path / "whole", progress=False)
+    resumed = resume(
+        train(config.with_ppo(total_steps=200), tmp_path / "part", progress=False).parent,
+        progress=False,
+        total_steps=300,
+    )
+    logged = [
+        [line.split(",")[2] for line in (tmp_path / run / "episodes.csv").read_text().splitlines()]
+        for run in ("whole", "part")
+    ]
+    assert logged[0] == logged[1] and {"mug", "apple"} <= set(logged[0])
+    expected, got = _parameters(whole), _parameters(resumed)
+    for name in expected:
+        torch.testing.assert_close(got[name], expected[name], rtol=0, atol=0, msg=name)

@@ -339,3 +339,27 @@ def test_objects_report_how_far_they_moved(block):
     mujoco.mj_forward(base.model, base.data)
     assert base.measure().object_shift == pytest.approx(0.05, abs=2e-3)
     env.close()
+
+
+def test_object_weights_set_which_object_each_reset_draws():
+    from tests.conftest import make_block
+
+    env = gym.make("graff/Grasp-v0", object=[make_block("left"), make_block("right")])
+    inner = env.unwrapped
+    assert inner.object_names == ["left", "right"]
+    env.reset(seed=0)
+    inner.set_curriculum(object_weights={"left": 0.0, "right": 3.0})
+    drawn = set()
+    for _ in range(6):
+        env.reset()
+        drawn.add(inner.asset.name)
+    assert drawn == {"right"}
+    assert env.reset(options={"object": "left"})[1]["object"] == "left"  # evaluation's choice
+    with pytest.raises(ConfigError, match="object weights name \\['left'\\]"):
+        inner.set_curriculum(object_weights={"left": 1.0})
+    with pytest.raises(ConfigError, match="must be finite and >= 0"):
+        inner.set_curriculum(object_weights={"left": -1.0, "right": 2.0})
+    with pytest.raises(ConfigError, match="must not all be 0"):
+        inner.set_curriculum(object_weights={"left": 0.0, "right": 0.0})
+    inner.set_curriculum(object_weights=None)
+    assert {(env.reset(), inner.asset.name)[1] for _ in range(12)} == {"left", "right"}

@@ -14,6 +14,7 @@ from graff.policy.config import (
     DEFAULT_PRESET,
     LR_SCHEDULES,
     NETWORKS,
+    OBJECT_SAMPLING,
     PRESETS,
     VARIANTS,
     PPOConfig,
@@ -23,6 +24,7 @@ from graff.sim.config import OBS_STREAMS, PRIORS
 
 CURRICULUM_FIELDS = (
     "mass_curriculum", "yaw_curriculum", "start_states", "start_share", "start_share_until",
+    "object_sampling",
 )  # fmt: skip
 """``TrainConfig`` fields ``graff train`` offers as options (training-only departures from
 the standard start)."""
@@ -79,6 +81,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "start_states": "BANK|expert",
             "start_share_until": "STEPS",
         },
+        choices={"object_sampling": OBJECT_SAMPLING},
     )  # fmt: skip
     add_task_options(parser)
     add_affordance_options(parser)

@@ -9,8 +9,11 @@ Priors and the paper's ablations are configurations of one learner: each
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
+
+import numpy as np
 
 from graff.sim.config import PRIORS, STATE_OBS, EnvConfig
 
@@ -30,6 +33,13 @@ separate actor and critic MLPs of ``net_width`` units, two layers each
 (:func:`graff.policy.network.policy_kwargs`)."""
 PARALLEL = ("processes", "inline", "threads")
 """How training steps its envs in parallel (:attr:`PPOConfig.parallel`)."""
+OBJECT_SAMPLING = ("uniform", "by_failure")
+"""How a multi-object run picks each training episode's object
+(:attr:`TrainConfig.object_sampling`)."""
+FAILURE_WINDOW = 100
+"""Training episodes per object that ``by_failure`` sampling judges each object's failures by."""
+FAILURE_SAMPLING_UNIFORM_SHARE = 0.5
+"""Share of ``by_failure`` sampling kept uniform over the objects, so none is dropped."""
 LR_SCHEDULES = ("constant", "linear")
 """How the learning rate moves over a run (:attr:`PPOConfig.lr_schedule`)."""
 
@@ -250,6 +260,9 @@ class TrainConfig:
         start_share: the share of training resets that start from a banked state.
         start_share_until: the env step by which the share has decayed linearly to zero (a
             backward curriculum; None: the share stays fixed).
+        object_sampling: ``uniform`` (the paper's: every object alike) or ``by_failure``:
+            each training episode's object drawn more often the more of its recent
+            training episodes failed (:func:`object_weights`). Evaluation is unaffected.
     """
 
     prior: str = "graff"
@@ -265,8 +278,14 @@ class TrainConfig:
     start_states: str | None = None
     start_share: float = 0.0
     start_share_until: int | None = None
+    object_sampling: str = "uniform"
 
     def __post_init__(self) -> None:
+        if self.object_sampling not in OBJECT_SAMPLING:
+            raise TrainConfigError(
+                f"unknown object_sampling {self.object_sampling!r}; allowed: "
+                f"{', '.join(OBJECT_SAMPLING)}"
+            )
         if not 0.0 <= self.start_share <= 1.0:
             raise TrainConfigError(f"start_share must be in [0, 1], got {self.start_share}")
         if self.start_share > 0 and self.start_states is None:
@@ -390,3 +409,23 @@ def env_options(config: TrainConfig) -> dict[str, Any]:
 
 
 RECORDED_TASK_OPTIONS = ("action_mode", "action_delta", "physics")
+
+
+def object_weights(
+    outcomes: Mapping[str, Sequence[bool]], objects: Sequence[str]
+) -> dict[str, float]:
+    """``by_failure`` sampling's probability of each object from its recent training
+    episodes' outcomes (success True/False, newest last): a share
+    :data:`FAILURE_SAMPLING_UNIFORM_SHARE` uniform, the rest in proportion to each object's
+    failure rate over its last :data:`FAILURE_WINDOW` episodes (an object with none yet
+    counts as failing every one). Uniform when no object fails."""
+    failures = {}
+    for name in objects:
+        recent = list(outcomes.get(name, ()))[-FAILURE_WINDOW:]
+        failures[name] = 1.0 - float(np.mean(recent)) if recent else 1.0
+    total = sum(failures.values())
+    uniform = 1.0 / len(objects)
+    if total == 0:
+        return {name: uniform for name in objects}
+    share = FAILURE_SAMPLING_UNIFORM_SHARE
+    return {name: share * uniform + (1 - share) * failures[name] / total for name in objects}

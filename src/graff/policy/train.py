@@ -26,6 +26,8 @@ import pickle
 import random
 import shutil
 import time
+from collections import deque
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -44,7 +46,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 from graff.io import atomic_write, command_line, read_json, write_json
 from graff.io import versions as package_versions
 from graff.policy.agent import PolicyMismatchError, TrainedPolicy
-from graff.policy.config import PPOConfig, TrainConfig, TrainConfigError, env_options
+from graff.policy.config import (
+    FAILURE_WINDOW,
+    PPOConfig,
+    TrainConfig,
+    TrainConfigError,
+    env_options,
+    object_weights,
+)
 from graff.policy.curve import episode_rows
 from graff.policy.network import policy_kwargs
 from graff.policy.vec_env import ThreadedVecEnv, WorkerPoolVecEnv
@@ -266,6 +275,47 @@ def apply_curricula(venv: VecEnv, config: TrainConfig, step: int) -> None:
         venv.env_method("set_curriculum", yaw_band=config.yaw_band_at(step))
     if config.start_states is not None:
         venv.env_method("set_curriculum", start_share=config.start_share_at(step))
+
+
+class ObjectSampler(BaseCallback):
+    """``object_sampling="by_failure"``: at every rollout start, gives the envs each
+    object's probability (:func:`graff.policy.config.object_weights`) from the outcomes of
+    the run's training episodes so far (on resume, those in its ``episodes.csv``)."""
+
+    def __init__(self, episodes: Path) -> None:
+        super().__init__()
+        self.episodes = episodes
+        self.outcomes: dict[str, deque[bool]] = {}
+
+    def _on_training_start(self) -> None:
+        self.outcomes = episode_outcomes(self.episodes, self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            stats = info.get("episode_stats")
+            if stats is not None:
+                recent = self.outcomes.setdefault(stats["object"], deque(maxlen=FAILURE_WINDOW))
+                recent.append(bool(stats["success"]))
+        return True
+
+    def _on_rollout_start(self) -> None:
+        set_object_weights(self.training_env, self.outcomes)
+
+
+def episode_outcomes(episodes: Path, upto: int) -> dict[str, deque[bool]]:
+    """Each object's last :data:`FAILURE_WINDOW` training outcomes up to env step ``upto``."""
+    outcomes: dict[str, deque[bool]] = {}
+    for row in episode_rows(episodes, upto=upto) if episodes.is_file() else []:
+        recent = outcomes.setdefault(row["object"], deque(maxlen=FAILURE_WINDOW))
+        recent.append(row["success"] == "True")
+    return outcomes
+
+
+def set_object_weights(venv: VecEnv, outcomes: Mapping[str, Sequence[bool]]) -> None:
+    """Give every env the ``by_failure`` probabilities of its objects."""
+    for index, names in enumerate(venv.get_attr("object_names")):
+        weights = object_weights(outcomes, names)
+        venv.env_method("set_curriculum", object_weights=weights, indices=[index])
 
 
 START_STATES_FILE = "start_states.npz"
@@ -563,6 +613,9 @@ def resume(run: str | Path, progress: bool = True, total_steps: int | None = Non
     rollout = config.ppo.n_envs * config.ppo.n_steps
     load_start_states(venv, config, run)
     apply_curricula(venv, config, model.num_timesteps - rollout)
+    if config.object_sampling == "by_failure":  # as at the last rollout's start
+        outcomes = episode_outcomes(run / "episodes.csv", model.num_timesteps - rollout)
+        set_object_weights(venv, outcomes)
     _restore_envs(model, venv, state.get("envs"))
     _set_rng_state(state["rng"])
     logger.info("resuming %s at step %d", run, model.num_timesteps)
@@ -594,9 +647,10 @@ def learn(model: PPO, config: TrainConfig, run: Path, progress: bool, reset: boo
     clock = TrainingClock(run, model.num_timesteps)
     callbacks = CallbackList(
         [
-            EpisodeLogger(run / "episodes.csv"),
+            EpisodeLogger(run / "episodes.csv"),  # first: a resume truncates the log
             Checkpointer(run, config.ppo.checkpoint_every, clock),
             Curricula(config),
+            *([ObjectSampler(run / "episodes.csv")] if config.object_sampling != "uniform" else []),
             StepRate(),
             UpdateThreads(config.ppo.torch_threads, config.ppo.learner_update_threads),
         ]

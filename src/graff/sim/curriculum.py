@@ -28,6 +28,9 @@ class ResetCurriculum:
     start_states: StartStateBank | None = None
     start_share: float = 0.0
     """The share of resets (without a ``yaw`` option) that start from a banked state."""
+    object_weights: np.ndarray | None = None
+    """Probability of each of the env's objects (in its order) at a reset without an
+    ``object`` option (None: uniform)."""
 
     def update(
         self,
@@ -53,6 +56,27 @@ class ResetCurriculum:
             if start_share > 0 and self.start_states is None:
                 raise StartStateError("a start-state share needs a start-state bank")
             self.start_share = float(start_share)
+
+    def set_object_weights(self, weights: np.ndarray | None) -> None:
+        """Draw objects with these probabilities (normalised; None: uniformly again)."""
+        if weights is None:
+            self.object_weights = None
+            return
+        weights = np.asarray(weights, dtype=float)
+        if weights.ndim != 1 or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+            raise ConfigError(f"object weights must be finite and >= 0, got {weights}")
+        if not weights.sum() > 0:
+            raise ConfigError("object weights must not all be 0")
+        self.object_weights = weights / weights.sum()
+
+    def draw_object(self, rng: np.random.Generator, count: int) -> int:
+        """The index of a reset's object among ``count``; draws as an unweighted env always
+        has when no weights are set, so runs without them are unchanged."""
+        if self.object_weights is None:
+            return int(rng.integers(count))
+        if len(self.object_weights) != count:
+            raise ConfigError(f"{len(self.object_weights)} object weights for {count} objects")
+        return int(rng.choice(count, p=self.object_weights))
 
     def draw_yaw(self, rng: np.random.Generator, low: float, high: float) -> float:
         """A start yaw (degrees) uniform over the band of the range ``[low, high]``."""

@@ -130,6 +130,11 @@ class GraspEnv(gym.Env):
         return self.world.asset
 
     @property
+    def object_names(self) -> list[str]:
+        """The names of the objects this env's episodes draw from, in its order."""
+        return [asset.name for asset in self._assets]
+
+    @property
     def object_body(self) -> int:
         """The object's body id in :attr:`model`."""
         return self.world.object_body
@@ -258,13 +263,24 @@ class GraspEnv(gym.Env):
     def set_curriculum(self, **changes: Any) -> None:
         """Change the reset curriculum from the next reset on (training only): ``mass_scale``
         (x the object's mass), ``yaw_band`` (fractions of the yaw range), ``start_share`` (of
-        resets from the start-state bank) and ``start_states`` (a bank's path or None)."""
+        resets from the start-state bank), ``start_states`` (a bank's path or None) and
+        ``object_weights`` (each object's probability by name, None: uniform)."""
+        if "object_weights" in changes:
+            weights = changes.pop("object_weights")
+            names = self.object_names
+            if weights is not None and set(weights) != set(names):
+                raise ConfigError(
+                    f"object weights name {sorted(weights)}; this env's objects: {names}"
+                )
+            self.curriculum.set_object_weights(
+                None if weights is None else np.array([weights[name] for name in names])
+            )
         if "start_states" in changes:
             path = changes.pop("start_states")
             bank = None if path is None else StartStateBank.load(path)
             if bank is not None:
                 size = len(capture_state(self.model, self.data))
-                bank.check_fits(self.config, [asset.name for asset in self._assets], size)
+                bank.check_fits(self.config, self.object_names, size)
             self.curriculum.start_states, self.curriculum.start_share = bank, 0.0
         self.curriculum.update(**changes)
 
@@ -319,8 +335,8 @@ class GraspEnv(gym.Env):
 
     def _choose_object(self, name: str | None) -> int:
         if name is None:
-            return int(self.np_random.integers(len(self._assets)))
-        names = [a.name for a in self._assets]
+            return self.curriculum.draw_object(self.np_random, len(self._assets))
+        names = self.object_names
         if name not in names:
             raise ConfigError(f"object {name!r} is not in this env; allowed: {', '.join(names)}")
         return names.index(name)
