@@ -299,7 +299,9 @@ class ObjectSampler(BaseCallback):
         return True
 
     def _on_rollout_start(self) -> None:
-        set_object_weights(self.training_env, self.outcomes)
+        weights = set_object_weights(self.training_env, self.outcomes)
+        for name, weight in weights.items():  # TensorBoard: objects/weight_NAME
+            self.logger.record(f"objects/weight_{name}", weight)
 
 
 def episode_outcomes(episodes: Path, upto: int) -> dict[str, deque[bool]]:
@@ -311,11 +313,13 @@ def episode_outcomes(episodes: Path, upto: int) -> dict[str, deque[bool]]:
     return outcomes
 
 
-def set_object_weights(venv: VecEnv, outcomes: Mapping[str, Sequence[bool]]) -> None:
-    """Give every env the ``by_failure`` probabilities of its objects."""
+def set_object_weights(venv: VecEnv, outcomes: Mapping[str, Sequence[bool]]) -> dict[str, float]:
+    """Give every env the ``by_failure`` probabilities of its objects; the last env's."""
+    weights: dict[str, float] = {}
     for index, names in enumerate(venv.get_attr("object_names")):
         weights = object_weights(outcomes, names)
         venv.env_method("set_curriculum", object_weights=weights, indices=[index])
+    return weights
 
 
 START_STATES_FILE = "start_states.npz"
