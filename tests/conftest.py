@@ -30,6 +30,12 @@ def block() -> ObjectAsset:
 
 
 @pytest.fixture(scope="session")
+def two_blocks() -> list[ObjectAsset]:
+    """Two blocks named ``left`` and ``right``: an env with more than one object."""
+    return [make_block("left"), make_block("right")]
+
+
+@pytest.fixture(scope="session")
 def make_start_bank():
     """:func:`random_start_bank`, for tests that need a start-state bank."""
     return random_start_bank

@@ -341,10 +341,8 @@ def test_objects_report_how_far_they_moved(block):
     env.close()
 
 
-def test_object_weights_set_which_object_each_reset_draws():
-    from tests.conftest import make_block
-
-    env = gym.make("graff/Grasp-v0", object=[make_block("left"), make_block("right")])
+def test_object_weights_set_which_object_each_reset_draws(two_blocks):
+    env = gym.make("graff/Grasp-v0", object=two_blocks)
     inner = env.unwrapped
     assert inner.object_names == ["left", "right"]
     env.reset(seed=0)
