@@ -294,8 +294,7 @@ class ObjectSampler(BaseCallback):
         for info in self.locals["infos"]:
             stats = info.get("episode_stats")
             if stats is not None:
-                recent = self.outcomes.setdefault(stats["object"], deque(maxlen=FAILURE_WINDOW))
-                recent.append(bool(stats["success"]))
+                record_outcome(self.outcomes, stats["object"], bool(stats["success"]))
         return True
 
     def _on_rollout_start(self) -> None:
@@ -308,17 +307,20 @@ def episode_outcomes(episodes: Path, upto: int) -> dict[str, deque[bool]]:
     """Each object's last :data:`FAILURE_WINDOW` training outcomes up to env step ``upto``."""
     outcomes: dict[str, deque[bool]] = {}
     for row in episode_rows(episodes, upto=upto) if episodes.is_file() else []:
-        recent = outcomes.setdefault(row["object"], deque(maxlen=FAILURE_WINDOW))
-        recent.append(row["success"] == "True")
+        record_outcome(outcomes, row["object"], row["success"] == "True")
     return outcomes
 
 
+def record_outcome(outcomes: dict[str, deque[bool]], name: str, success: bool) -> None:
+    """Append one training episode's outcome to its object's window."""
+    outcomes.setdefault(name, deque(maxlen=FAILURE_WINDOW)).append(success)
+
+
 def set_object_weights(venv: VecEnv, outcomes: Mapping[str, Sequence[bool]]) -> dict[str, float]:
-    """Give every env the ``by_failure`` probabilities of its objects; the last env's."""
-    weights: dict[str, float] = {}
-    for index, names in enumerate(venv.get_attr("object_names")):
-        weights = object_weights(outcomes, names)
-        venv.env_method("set_curriculum", object_weights=weights, indices=[index])
+    """Give every env (all draw from the run's objects) the ``by_failure`` probabilities;
+    returns them."""
+    weights = object_weights(outcomes, venv.get_attr("object_names", indices=[0])[0])
+    venv.env_method("set_curriculum", object_weights=weights)
     return weights
 
 
