@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -126,3 +127,17 @@ def test_functionality_is_not_measured_without_a_true_affordance_region():
     row = metrics.summarise(unknown)
     assert row.success == 1.0 and row.functionality is None
     assert metrics.summarise([outcome(), *unknown[:1]]).functionality == 1.0
+
+
+def test_affordance_point_error_is_averaged_where_measured():
+    rows = [
+        dataclasses.replace(outcome(), affordance_point_error=0.01),
+        dataclasses.replace(outcome(False, False, False), affordance_point_error=0.03),
+        dataclasses.replace(outcome(), affordance_point_error=math.nan),  # no contact map
+        outcome(),  # a journal written before the measure
+    ]
+    assert metrics.summarise(rows).affordance_point_error == pytest.approx(0.02)
+    unmeasured = metrics.summarise([outcome()])
+    assert unmeasured.affordance_point_error is None
+    mean = metrics.mean_metrics([metrics.summarise(rows), unmeasured])
+    assert mean.affordance_point_error == pytest.approx(0.02)

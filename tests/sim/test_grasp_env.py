@@ -361,3 +361,32 @@ def test_object_weights_set_which_object_each_reset_draws(two_blocks):
         inner.set_curriculum(object_weights={"left": 0.0, "right": 0.0})
     inner.set_curriculum(object_weights=None)
     assert {(env.reset(), inner.asset.name)[1] for _ in range(12)} == {"left", "right"}
+
+
+def test_point_set_error_measures_the_distance_to_the_nearest_region_point():
+    from graff.sim.affordance_points import point_set_error
+
+    region = np.random.default_rng(0).uniform(-0.05, 0.05, size=(9000, 3))  # > one block
+    assert point_set_error(region[:20], region) == 0.0
+    lifted = region[:20] + np.array([0.0, 0.0, 1.0])  # 1 m above a 10 cm cube's points
+    brute = np.linalg.norm(lifted[:, None] - region[None], axis=2).min(axis=1).mean()
+    assert point_set_error(lifted, region) == pytest.approx(brute)
+    with pytest.raises(ValueError, match="at least one"):
+        point_set_error(np.zeros((0, 3)), region)
+
+
+def test_the_episode_reports_how_far_its_affordance_points_lie_from_the_true_region(block):
+    from graff.sim.affordance_points import point_set_error
+
+    _, info = make(block).reset(seed=0, options={"yaw": 0.0})
+    assert info["affordance_point_error"] == 0.0  # ground truth: points on the region
+    surface = make(block, affordance_source="surface")
+    _, info = surface.reset(seed=0, options={"yaw": 0.0})
+    _, _, _, _, step_info = surface.step(surface.unwrapped.hold_action())
+    unwrapped = surface.unwrapped
+    region = unwrapped.asset.affordance_points * unwrapped.object_scale
+    expected = point_set_error(unwrapped.tracker.local, region)
+    assert info["affordance_point_error"] == step_info["affordance_point_error"] == expected
+    assert expected > 0.001  # the block's surface reaches beyond its functional body
+    _, info = make(block, prior="none").reset(seed=0)
+    assert np.isnan(info["affordance_point_error"])

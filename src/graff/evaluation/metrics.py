@@ -71,6 +71,10 @@ class EpisodeOutcome:
     plan: str | None = None
     """How a planning policy chose the episode's grasp (the scripted expert's
     :data:`~graff.baselines.expert.controller.PLAN_STATUSES`); None for learned policies."""
+    affordance_point_error: float | None = None
+    """Mean distance (m) of the policy's affordance points at reset from the true affordance
+    region (0 for ground-truth points; NaN without points or a contact map; None: not
+    measured, as in journals written before the measure)."""
 
     def as_row(self) -> dict:
         row = dict(self.__dict__)
@@ -98,7 +102,9 @@ class GraspMetrics:
     object at some step) show progress short of success. ``contact_on_affordance`` is the
     mean share of the hand's contact force on the affordance region over the successful
     grasps and ``contact_functionality`` the share of successful grasps where more than half
-    of it is (both None when none succeeded).
+    of it is (both None when none succeeded). ``affordance_point_error`` is the mean distance
+    (m) of the policy's affordance points from the true region over all episodes (None where
+    not measured): how far Stage I's points lie from where people hold the object.
     """
 
     episodes: int
@@ -112,6 +118,7 @@ class GraspMetrics:
     holding_at_all: float
     contact_on_affordance: float | None = None
     contact_functionality: float | None = None
+    affordance_point_error: float | None = None
 
     def as_dict(self) -> dict[str, float | None]:
         """The JSON form (the ``per_object`` and ``mean`` rows of ``--json``)."""
@@ -146,6 +153,9 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         contact_functionality=(
             float(np.mean([share > MOST_OF_THE_FORCE for share in shares])) if shares else None
         ),
+        affordance_point_error=_mean_measured(
+            [e for o in outcomes if (e := o.affordance_point_error) is not None and np.isfinite(e)]
+        ),
     )
 
 
@@ -178,6 +188,7 @@ def mean_metrics(rows: Sequence[GraspMetrics]) -> GraspMetrics:
         holding_at_all=float(np.mean([r.holding_at_all for r in rows])),
         contact_on_affordance=_mean_measured([r.contact_on_affordance for r in rows]),
         contact_functionality=_mean_measured([r.contact_functionality for r in rows]),
+        affordance_point_error=_mean_measured([r.affordance_point_error for r in rows]),
     )
 
 

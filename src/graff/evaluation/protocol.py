@@ -157,6 +157,7 @@ def run_episode(
         affordance_contact_share=contact_share,
         failure=failure_reason(log, config.hold_steps),
         plan=getattr(policy, "plan_status", None),
+        affordance_point_error=float(info.get("affordance_point_error", float("nan"))),
     )
 
 

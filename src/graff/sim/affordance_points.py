@@ -38,6 +38,21 @@ def farthest_point_sampling(points: np.ndarray, n: int) -> np.ndarray:
     return np.resize(idx, n)
 
 
+def point_set_error(points: np.ndarray, region: np.ndarray) -> float:
+    """Mean distance (m) from each of ``points`` to its nearest point of ``region``: how far
+    an affordance source's points lie from the true affordance region (0 when every point
+    is on it)."""
+    points, region = np.asarray(points, dtype=np.float64), np.asarray(region, dtype=np.float64)
+    if len(points) == 0 or len(region) == 0:
+        raise ValueError("point_set_error: needs at least one point and one region point")
+    nearest = np.full(len(points), np.inf)
+    for start in range(0, len(region), 4096):  # bounded memory for large regions
+        block = region[start : start + 4096]
+        gaps = np.linalg.norm(points[:, None, :] - block[None, :, :], axis=2)
+        nearest = np.minimum(nearest, gaps.min(axis=1))
+    return float(nearest.mean())
+
+
 class ResetScene(Protocol):
     """What an affordance source may look at when an episode starts (``GraspEnv`` is one)."""
 
