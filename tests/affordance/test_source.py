@@ -145,7 +145,7 @@ def test_train_with_predicted_affordances_needs_a_checkpoint(tmp_path, capsys):
 
 
 def test_envs_of_one_process_share_the_stage_one_network(tiny_run):
-    """Each env's PredictedSource keeps its own renderers, but loads the checkpoint once."""
+    """Each env has its own PredictedSource, but the checkpoint is loaded once."""
     checkpoint = tiny_run / "best.pt"
     first, second = PredictedSource(checkpoint, 20), PredictedSource(str(checkpoint), 20)
     try:
@@ -155,3 +155,38 @@ def test_envs_of_one_process_share_the_stage_one_network(tiny_run):
     finally:
         first.close()
         second.close()
+
+
+def test_envs_of_one_process_share_a_renderer_that_sees_each_envs_own_state(tiny_run):
+    """One renderer per object scene in a process (each holds a GL context and the scene's
+    meshes): the second env renders with the first env's, and sees exactly what a
+    renderer of its own model would."""
+    from graff.affordance.source import release_renderers, shared_renderer
+    from graff.affordance.view import bounding_sphere, render_object_view
+    from graff.sim.camera import RGBDRenderer
+
+    release_renderers()
+    sources = [PredictedSource(tiny_run / "best.pt", num_points=20) for _ in range(2)]
+    envs = [gym.make("graff/Grasp-v0", object="mug", affordance_source=s) for s in sources]
+    try:
+        envs[0].reset(seed=0, options={"yaw": 30.0})
+        envs[1].reset(seed=0, options={"yaw": 250.0})
+        second = envs[1].unwrapped
+        renderer, _ = shared_renderer(second, sources[1].render_size)
+        assert renderer.model is envs[0].unwrapped.model
+        own = RGBDRenderer(second.model, renderer.height, renderer.width)
+        try:
+            position, rotation = second.object_pose()
+            sphere = bounding_sphere(second.asset, second.object_scale, position, rotation)
+            view = render_object_view(own, second.data, entities.EGO_CAMERA, sphere,
+                                      sources[1].predictor.config.image_size,
+                                      sources[1].crop_margin)  # fmt: skip
+        finally:
+            own.close()
+        np.testing.assert_array_equal(view.rgb, sources[1].last_view.rgb)
+        np.testing.assert_array_equal(view.depth, sources[1].last_view.depth)
+        assert not np.array_equal(sources[0].last_view.rgb, sources[1].last_view.rgb)
+    finally:
+        for env in envs:
+            env.close()
+        release_renderers()

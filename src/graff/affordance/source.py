@@ -16,15 +16,18 @@ Fallbacks, logged and counted in :attr:`PredictedSource.fallbacks`, never an exc
   passing the same rule) is sampled instead;
 * ``"object_hidden"``: not even that (the object is fully occluded); all N points are the
   centre of the object's bounding box.
+
+Renderers are shared by the envs of a process (:func:`shared_renderer`): one per object
+scene, not one per env and object, since each holds a GL context and the scene's meshes.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 from collections import Counter
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from graff.affordance.model import Predictor
@@ -89,6 +92,40 @@ def shared_predictor(checkpoint: str | Path, threshold: float = 0.5) -> Predicto
     return _PREDICTORS[key]
 
 
+_RENDERERS: dict[tuple[object, ...], tuple[RGBDRenderer, threading.Lock]] = {}
+_RENDERERS_LOCK = threading.Lock()
+
+
+def scene_signature(env: ResetScene) -> tuple[object, ...]:
+    """What must match for two envs' scenes to render alike from the same state: the
+    object and its scale, the model's structure and its appearance (masses may differ)."""
+    m = env.model
+    return (
+        env.asset.name, float(env.object_scale), m.nq, m.nbody, m.ngeom, m.nmeshvert, m.ntex,
+        float(m.geom_size.sum()), float(m.geom_rgba.sum()), float(m.mat_rgba.sum()),
+        float(m.cam_fovy.sum()), float(m.stat.extent),
+    )  # fmt: skip
+
+
+def shared_renderer(env: ResetScene, size: int) -> tuple[RGBDRenderer, threading.Lock]:
+    """This process's renderer for ``env``'s scene (built from the first env that shows
+    it; it renders any env's data of the same :func:`scene_signature`), and its lock."""
+    size = min(size, env.model.vis.global_.offwidth, env.model.vis.global_.offheight)
+    key = (*scene_signature(env), size)
+    with _RENDERERS_LOCK:
+        if key not in _RENDERERS:
+            _RENDERERS[key] = (RGBDRenderer(env.model, size, size), threading.Lock())
+        return _RENDERERS[key]
+
+
+def release_renderers() -> None:
+    """Close this process's shared renderers (they are rebuilt on the next use)."""
+    with _RENDERERS_LOCK:
+        for renderer, _ in _RENDERERS.values():
+            renderer.close()
+        _RENDERERS.clear()
+
+
 class PredictedSource:
     """Affordance points predicted from the first egocentric frame (``points_at_reset``).
 
@@ -109,20 +146,21 @@ class PredictedSource:
         self.fallbacks: Counter[str] = Counter()
         self.last_view: ObjectView | None = None
         self.last_mask: np.ndarray | None = None
-        self._renderers: dict[int, tuple[mujoco.MjModel, RGBDRenderer]] = {}
 
     def points_at_reset(self, env: ResetScene) -> np.ndarray:
         """(N, 3) object-frame points of the predicted affordance region."""
         position, rotation = env.object_pose()
         scale = env.object_scale
-        view = render_object_view(
-            self._renderer(env.model),
-            env.data,
-            entities.EGO_CAMERA,
-            bounding_sphere(env.asset, scale, position, rotation),
-            self.predictor.config.image_size,
-            self.crop_margin,
-        )
+        renderer, lock = shared_renderer(env, self.render_size)
+        with lock:  # one GL context: envs stepped on threads take turns
+            view = render_object_view(
+                renderer,
+                env.data,
+                entities.EGO_CAMERA,
+                bounding_sphere(env.asset, scale, position, rotation),
+                self.predictor.config.image_size,
+                self.crop_margin,
+            )
         mask = self.predictor.predict(view.rgb[None])[0]
         self.last_view, self.last_mask = view, mask
         vertices = np.asarray(env.asset.visual.vertices) * scale
@@ -140,17 +178,7 @@ class PredictedSource:
         return np.repeat(centre[None], self.num_points, axis=0)
 
     def close(self) -> None:
-        """Release the renderers."""
-        for _, renderer in self._renderers.values():
-            renderer.close()
-        self._renderers.clear()
-
-    def _renderer(self, model: mujoco.MjModel) -> RGBDRenderer:
-        key = id(model)
-        if key not in self._renderers:
-            size = min(self.render_size, model.vis.global_.offwidth, model.vis.global_.offheight)
-            self._renderers[key] = (model, RGBDRenderer(model, size, size))
-        return self._renderers[key][1]
+        """Nothing to release: the renderers are the process's (:func:`release_renderers`)."""
 
     def _fall_back(self, reason: str, env: ResetScene, err: Exception) -> None:
         self.fallbacks[reason] += 1
