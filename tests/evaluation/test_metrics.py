@@ -129,15 +129,22 @@ def test_functionality_is_not_measured_without_a_true_affordance_region():
     assert metrics.summarise([outcome(), *unknown[:1]]).functionality == 1.0
 
 
-def test_affordance_point_error_is_averaged_where_measured():
+def test_affordance_point_gaps_are_averaged_where_measured():
+    def gaps(error, miss, **kwargs):
+        base = outcome(**kwargs)
+        return dataclasses.replace(base, affordance_point_error=error, affordance_region_miss=miss)
+
     rows = [
-        dataclasses.replace(outcome(), affordance_point_error=0.01),
-        dataclasses.replace(outcome(False, False, False), affordance_point_error=0.03),
-        dataclasses.replace(outcome(), affordance_point_error=math.nan),  # no contact map
+        gaps(0.01, 0.02),
+        gaps(0.03, 0.04, success=False, stable=False, functional=False),
+        gaps(math.nan, math.nan),  # no contact map
         outcome(),  # a journal written before the measure
     ]
-    assert metrics.summarise(rows).affordance_point_error == pytest.approx(0.02)
+    summary = metrics.summarise(rows)
+    assert summary.affordance_point_error == pytest.approx(0.02)
+    assert summary.affordance_region_miss == pytest.approx(0.03)
     unmeasured = metrics.summarise([outcome()])
-    assert unmeasured.affordance_point_error is None
-    mean = metrics.mean_metrics([metrics.summarise(rows), unmeasured])
+    assert unmeasured.affordance_point_error is None and unmeasured.affordance_region_miss is None
+    mean = metrics.mean_metrics([summary, unmeasured])
     assert mean.affordance_point_error == pytest.approx(0.02)
+    assert mean.affordance_region_miss == pytest.approx(0.03)

@@ -305,7 +305,7 @@ def print_table(results: list[dict[str, Any]]) -> None:
             continue
         print(
             f"{'object':<20} {'success':>8} {'stability':>9} {'function':>8} {'aff dist':>8} "
-            f"{'pts err':>8} {'held/ep':>8} {'holding':>8}  failures"
+            f"{'pts err':>8} {'pts miss':>8} {'held/ep':>8} {'holding':>8}  failures"
         )
         rows = {**result["per_object"], "MEAN": result["mean"]}
         failures = result.get("failures", {})
@@ -315,5 +315,6 @@ def print_table(results: list[dict[str, Any]]) -> None:
                 f"{name:<20} {row['success']:8.2f} {row['stability']:9.2f} "
                 f"{_cell(row['functionality'], 8)} {row['final_affordance_distance']:8.3f} "
                 f"{_cell(row.get('affordance_point_error'), 8, 3)} "
+                f"{_cell(row.get('affordance_region_miss'), 8, 3)} "
                 f"{row['mean_held_steps']:8.1f} {row['holding_at_all']:8.2f}  {reasons}".rstrip()
             )

@@ -75,6 +75,9 @@ class EpisodeOutcome:
     """Mean distance (m) of the policy's affordance points at reset from the true affordance
     region (0 for ground-truth points; NaN without points or a contact map; None: not
     measured, as in journals written before the measure)."""
+    affordance_region_miss: float | None = None
+    """Mean distance (m) of the true region's points from the nearest affordance point: how
+    much of the region the points leave uncovered (NaN/None as above)."""
 
     def as_row(self) -> dict:
         row = dict(self.__dict__)
@@ -102,9 +105,10 @@ class GraspMetrics:
     object at some step) show progress short of success. ``contact_on_affordance`` is the
     mean share of the hand's contact force on the affordance region over the successful
     grasps and ``contact_functionality`` the share of successful grasps where more than half
-    of it is (both None when none succeeded). ``affordance_point_error`` is the mean distance
-    (m) of the policy's affordance points from the true region over all episodes (None where
-    not measured): how far Stage I's points lie from where people hold the object.
+    of it is (both None when none succeeded). ``affordance_point_error`` and
+    ``affordance_region_miss`` are the means over all episodes of how far the policy's
+    affordance points lie from the true region and how far the region lies from them (m;
+    None where not measured): how Stage I's points sit on where people hold the object.
     """
 
     episodes: int
@@ -119,6 +123,7 @@ class GraspMetrics:
     contact_on_affordance: float | None = None
     contact_functionality: float | None = None
     affordance_point_error: float | None = None
+    affordance_region_miss: float | None = None
 
     def as_dict(self) -> dict[str, float | None]:
         """The JSON form (the ``per_object`` and ``mean`` rows of ``--json``)."""
@@ -153,9 +158,8 @@ def summarise(outcomes: Sequence[EpisodeOutcome]) -> GraspMetrics:
         contact_functionality=(
             float(np.mean([share > MOST_OF_THE_FORCE for share in shares])) if shares else None
         ),
-        affordance_point_error=_mean_measured(
-            [e for o in outcomes if (e := o.affordance_point_error) is not None and np.isfinite(e)]
-        ),
+        affordance_point_error=_mean_finite([o.affordance_point_error for o in outcomes]),
+        affordance_region_miss=_mean_finite([o.affordance_region_miss for o in outcomes]),
     )
 
 
@@ -189,12 +193,18 @@ def mean_metrics(rows: Sequence[GraspMetrics]) -> GraspMetrics:
         contact_on_affordance=_mean_measured([r.contact_on_affordance for r in rows]),
         contact_functionality=_mean_measured([r.contact_functionality for r in rows]),
         affordance_point_error=_mean_measured([r.affordance_point_error for r in rows]),
+        affordance_region_miss=_mean_measured([r.affordance_region_miss for r in rows]),
     )
 
 
 def _mean_measured(values: Sequence[float | None]) -> float | None:
     measured = [v for v in values if v is not None]
     return float(np.mean(measured)) if measured else None
+
+
+def _mean_finite(values: Sequence[float | None]) -> float | None:
+    """Mean of the finite values; None when there are none (not measured)."""
+    return _mean_measured([v for v in values if v is not None and np.isfinite(v)])
 
 
 def _nanmean(values: Sequence[float]) -> float:

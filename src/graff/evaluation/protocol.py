@@ -158,6 +158,7 @@ def run_episode(
         failure=failure_reason(log, config.hold_steps),
         plan=getattr(policy, "plan_status", None),
         affordance_point_error=float(info.get("affordance_point_error", float("nan"))),
+        affordance_region_miss=float(info.get("affordance_region_miss", float("nan"))),
     )
 
 

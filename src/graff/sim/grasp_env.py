@@ -38,7 +38,7 @@ from graff.sim.affordance_points import (
     GroundTruthSource,
     PointTracker,
     SurfaceSource,
-    point_set_error,
+    point_set_gaps,
 )
 from graff.sim.camera import CameraPose, intrinsics
 from graff.sim.config import ConfigError, EnvConfig, reset_yaw_range
@@ -89,7 +89,7 @@ class GraspEnv(gym.Env):
         self.source = affordance_source or _affordance_source(self.config, predictor)
         self._truth = GroundTruthSource(self.config.num_affordance_points)
         self._truth_local: np.ndarray | None = None
-        self._point_error = float("nan")
+        self._point_gaps = (float("nan"), float("nan"))
         noise = self.config.noise
         self.tracker = PointTracker(
             noise.tracking_failure_rate, noise.tracking_failure_steps, noise.points_std
@@ -227,7 +227,7 @@ class GraspEnv(gym.Env):
             self._truth.points_at_reset(self) if self.asset.has_contact_map else None
         )
         local_points = self.source.points_at_reset(self)  # from the standard start's view
-        self._point_error = self._affordance_point_error(local_points)
+        self._point_gaps = self._affordance_point_gaps(local_points)
         if row is not None:  # then the banked state, the affordance points as they were
             restore_state(model, data, bank.states[row])  # type: ignore[union-attr]
             self._target = bank.targets[row].copy()  # type: ignore[union-attr]
@@ -370,18 +370,19 @@ class GraspEnv(gym.Env):
         info = task.step_info(state, terms)
         info.update(
             tracking_frozen=self.tracker.frozen, unstable=False, object=self.asset.name,
-            affordance_point_error=self._point_error,
+            affordance_point_error=self._point_gaps[0],
+            affordance_region_miss=self._point_gaps[1],
         )  # fmt: skip
         self._last_info = info
         return info
 
-    def _affordance_point_error(self, local_points: np.ndarray) -> float:
-        """How far this episode's affordance points (object frame) lie from the true region
-        (:func:`point_set_error`); NaN for a prior without points or an object without a
-        contact map."""
+    def _affordance_point_gaps(self, local_points: np.ndarray) -> tuple[float, float]:
+        """How this episode's affordance points (object frame) sit on the true region
+        (:func:`point_set_gaps`: error, miss); NaN for a prior without points or an object
+        without a contact map."""
         if not (self.config.uses_affordances and self.asset.has_contact_map):
-            return float("nan")
-        return point_set_error(local_points, self.asset.affordance_points * self.object_scale)
+            return float("nan"), float("nan")
+        return point_set_gaps(local_points, self.asset.affordance_points * self.object_scale)
 
     def _observe(self, state: task.StepState) -> dict[str, np.ndarray]:
         unit = self.actions.unit(self._target) if "targets" in self.config.obs else None
