@@ -13,7 +13,8 @@ from graff.objects.asset import ObjectAsset
 ROW = [
     "episodes", "success", "stability", "functionality", "functional_grasps",
     "final_affordance_distance", "unstable", "mean_held_steps", "holding_at_all",
-    "contact_on_affordance", "contact_functionality",
+    "contact_on_affordance", "contact_functionality", "affordance_point_error",
+    "affordance_region_miss",
 ]  # fmt: skip
 """The metrics of a per-object row and of the mean, in their order."""
 CONFIG = [

@@ -115,7 +115,8 @@ def test_mean_over_objects_leaves_unmeasured_functionality_out():
     assert set(mean.as_dict()) == {
         "episodes", "success", "stability", "functionality", "functional_grasps",
         "final_affordance_distance", "unstable", "mean_held_steps", "holding_at_all",
-        "contact_on_affordance", "contact_functionality",
+        "contact_on_affordance", "contact_functionality", "affordance_point_error",
+        "affordance_region_miss",
     }  # fmt: skip
     assert measured.mean_held_steps == 200 and measured.holding_at_all == 1.0
     assert mean.mean_held_steps == 100 and mean.holding_at_all == 0.5
