@@ -37,6 +37,22 @@ def test_results_doc_shows_each_file_with_its_command(tmp_path):
     assert "| 180-270 | 90 |" in text and "| 270-360 | - |" in text
 
 
+def test_results_doc_shows_the_optional_metrics_a_file_measured(tmp_path):
+    results = tmp_path / "results"
+    results.mkdir()
+    row = {"episodes": 20, "success": 0.5, "stability": 0.4, "functionality": 1.0,
+           "contact_on_affordance": 0.25, "affordance_point_error": 0.0042,
+           "affordance_region_miss": None}  # fmt: skip
+    evaluation = {"command": "graff evaluate p", "per_object": {"mug": row}, "mean": row}
+    (results / "predicted.json").write_text(json.dumps(evaluation))
+    out = tmp_path / "results.md"
+    assert main(["results", "--results", str(results), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| contact on region % | points off region mm |" in text
+    assert "region missed" not in text  # measured by no row
+    assert "| mug | 20 | 50 | 40 | 100 | 25 | 4 |" in text
+
+
 def test_no_results_is_an_error(tmp_path, capsys):
     assert main(["results", "--results", str(tmp_path), "--out", str(tmp_path / "r.md")]) == 2
     assert "no results/*.json" in capsys.readouterr().err

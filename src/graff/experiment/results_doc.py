@@ -32,26 +32,45 @@ def _percent(value: Any) -> str:
         return str(value)
 
 
+def _millimetres(value: Any) -> str:
+    return "-" if value is None else f"{1000 * float(value):.0f}"
+
+
+OPTIONAL_COLUMNS = (
+    ("contact_on_affordance", "contact on region %", _percent),
+    ("affordance_point_error", "points off region mm", _millimetres),
+    ("affordance_region_miss", "region missed mm", _millimetres),
+)
+"""Per-object metrics shown only where a file measured them: (key, header, format)."""
+
+
 def _per_object_table(result: dict[str, Any]) -> list[str]:
-    """Per-object rates and their mean; with the failure reasons where the file has them."""
+    """Per-object rates and their mean, with the optional metrics the file measured and the
+    failure reasons where it has them."""
     rows = {**result.get("per_object", {}), "**mean**": result.get("mean", {})}
     failures = result.get("failures")
-    extra = " failures (why episodes failed) |" if failures is not None else ""
-    lines = [
-        "| object | episodes | success % | stability % | functionality % |" + extra,
-        "|---|---|---|---|---|" + ("---|" if extra else ""),
+    optional = [
+        column
+        for column in OPTIONAL_COLUMNS
+        if any(row and row.get(column[0]) is not None for row in rows.values())
     ]
+    headers = ["object", "episodes", "success %", "stability %", "functionality %"]
+    headers += [header for _, header, _ in optional]
+    if failures is not None:
+        headers.append("failures (why episodes failed)")
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for name, row in rows.items():
         if not row:
             continue
-        line = (
-            f"| {name} | {row.get('episodes', 0):.0f} | {_percent(row.get('success'))} | "
-            f"{_percent(row.get('stability'))} | {_percent(row.get('functionality'))} |"
-        )
+        cells = [
+            name, f"{row.get('episodes', 0):.0f}", _percent(row.get("success")),
+            _percent(row.get("stability")), _percent(row.get("functionality")),
+        ]  # fmt: skip
+        cells += [show(row.get(key)) for key, _, show in optional]
         if failures is not None:
             counts = failures.get(name, {})
-            line += " " + (", ".join(f"{k} {v}" for k, v in counts.items()) or "-") + " |"
-        lines.append(line)
+            cells.append(", ".join(f"{k} {v}" for k, v in counts.items()) or "-")
+        lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
