@@ -172,7 +172,7 @@ def test_envs_of_one_process_share_a_renderer_that_sees_each_envs_own_state(tiny
         envs[0].reset(seed=0, options={"yaw": 30.0})
         envs[1].reset(seed=0, options={"yaw": 250.0})
         second = envs[1].unwrapped
-        renderer, _ = shared_renderer(second, sources[1].render_size)
+        renderer = shared_renderer(second, sources[1].render_size)
         assert renderer.model is envs[0].unwrapped.model
         own = RGBDRenderer(second.model, renderer.height, renderer.width)
         try:

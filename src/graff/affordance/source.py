@@ -19,12 +19,13 @@ Fallbacks, logged and counted in :attr:`PredictedSource.fallbacks`, never an exc
 
 Renderers are shared by the envs of a process (:func:`shared_renderer`): one per object
 scene, not one per env and object, since each holds a GL context and the scene's meshes.
+A GL context is bound to the thread that made it, so these envs are stepped on one thread
+(training refuses ``parallel="threads"`` for envs that render).
 """
 
 from __future__ import annotations
 
 import logging
-import threading
 from collections import Counter
 from pathlib import Path
 
@@ -92,8 +93,7 @@ def shared_predictor(checkpoint: str | Path, threshold: float = 0.5) -> Predicto
     return _PREDICTORS[key]
 
 
-_RENDERERS: dict[tuple[object, ...], tuple[RGBDRenderer, threading.Lock]] = {}
-_RENDERERS_LOCK = threading.Lock()
+_RENDERERS: dict[tuple[object, ...], RGBDRenderer] = {}
 
 
 def scene_signature(env: ResetScene) -> tuple[object, ...]:
@@ -107,23 +107,21 @@ def scene_signature(env: ResetScene) -> tuple[object, ...]:
     )  # fmt: skip
 
 
-def shared_renderer(env: ResetScene, size: int) -> tuple[RGBDRenderer, threading.Lock]:
-    """This process's renderer for ``env``'s scene (built from the first env that shows
-    it; it renders any env's data of the same :func:`scene_signature`), and its lock."""
+def shared_renderer(env: ResetScene, size: int) -> RGBDRenderer:
+    """This process's renderer for ``env``'s scene: built from the first env that shows
+    it, it renders any env's data of the same :func:`scene_signature`."""
     size = min(size, env.model.vis.global_.offwidth, env.model.vis.global_.offheight)
     key = (*scene_signature(env), size)
-    with _RENDERERS_LOCK:
-        if key not in _RENDERERS:
-            _RENDERERS[key] = (RGBDRenderer(env.model, size, size), threading.Lock())
-        return _RENDERERS[key]
+    if key not in _RENDERERS:
+        _RENDERERS[key] = RGBDRenderer(env.model, size, size)
+    return _RENDERERS[key]
 
 
 def release_renderers() -> None:
     """Close this process's shared renderers (they are rebuilt on the next use)."""
-    with _RENDERERS_LOCK:
-        for renderer, _ in _RENDERERS.values():
-            renderer.close()
-        _RENDERERS.clear()
+    for renderer in _RENDERERS.values():
+        renderer.close()
+    _RENDERERS.clear()
 
 
 class PredictedSource:
@@ -151,16 +149,14 @@ class PredictedSource:
         """(N, 3) object-frame points of the predicted affordance region."""
         position, rotation = env.object_pose()
         scale = env.object_scale
-        renderer, lock = shared_renderer(env, self.render_size)
-        with lock:  # one GL context: envs stepped on threads take turns
-            view = render_object_view(
-                renderer,
-                env.data,
-                entities.EGO_CAMERA,
-                bounding_sphere(env.asset, scale, position, rotation),
-                self.predictor.config.image_size,
-                self.crop_margin,
-            )
+        view = render_object_view(
+            shared_renderer(env, self.render_size),
+            env.data,
+            entities.EGO_CAMERA,
+            bounding_sphere(env.asset, scale, position, rotation),
+            self.predictor.config.image_size,
+            self.crop_margin,
+        )
         mask = self.predictor.predict(view.rgb[None])[0]
         self.last_view, self.last_mask = view, mask
         vertices = np.asarray(env.asset.visual.vertices) * scale
