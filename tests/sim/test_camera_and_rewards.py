@@ -153,3 +153,18 @@ def test_the_video_camera_follows_a_lifted_object_sideways_and_up():
     lookat = follow_camera(data, 1).lookat
     np.testing.assert_allclose(lookat[:2], [0.3, -0.4])
     assert lookat[2] == pytest.approx(target[2] + 2 * FOLLOW_FULL_RISE)
+
+
+def test_directed_distances_measure_error_and_miss_on_known_sets():
+    region = np.random.default_rng(0).uniform(-0.05, 0.05, size=(2000, 3))
+    error, miss = rewards.directed_distances(region, region)
+    assert error == 0.0 and miss == 0.0
+    lifted = region[:20] + np.array([0.0, 0.0, 1.0])  # 1 m above a 10 cm cube's points
+    gaps = np.linalg.norm(lifted[:, None] - region[None], axis=2)
+    error, miss = rewards.directed_distances(lifted, region)
+    assert error == pytest.approx(gaps.min(axis=1).mean())
+    assert miss == pytest.approx(gaps.min(axis=0).mean())
+    corner = np.zeros((1, 3))  # one point on a two-point region 2 cm long
+    assert rewards.directed_distances(corner, np.array([[0.0, 0, 0], [0.02, 0, 0]])) == (0.0, 0.01)
+    with pytest.raises(ValueError, match="at least one"):
+        rewards.directed_distances(np.zeros((0, 3)), region)

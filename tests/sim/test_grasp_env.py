@@ -363,25 +363,8 @@ def test_object_weights_set_which_object_each_reset_draws(two_blocks):
     assert {(env.reset(), inner.asset.name)[1] for _ in range(12)} == {"left", "right"}
 
 
-def test_point_set_gaps_measure_error_and_miss_on_known_sets():
-    from graff.sim.affordance_points import point_set_gaps
-
-    region = np.random.default_rng(0).uniform(-0.05, 0.05, size=(9000, 3))  # > one block
-    error, miss = point_set_gaps(region, region)
-    assert error == 0.0 and miss == 0.0
-    lifted = region[:20] + np.array([0.0, 0.0, 1.0])  # 1 m above a 10 cm cube's points
-    gaps = np.linalg.norm(lifted[:, None] - region[None], axis=2)
-    error, miss = point_set_gaps(lifted, region)
-    assert error == pytest.approx(gaps.min(axis=1).mean())
-    assert miss == pytest.approx(gaps.min(axis=0).mean())
-    corner = np.zeros((1, 3))  # one point on a two-point region 2 cm long
-    assert point_set_gaps(corner, np.array([[0.0, 0, 0], [0.02, 0, 0]])) == (0.0, 0.01)
-    with pytest.raises(ValueError, match="at least one"):
-        point_set_gaps(np.zeros((0, 3)), region)
-
-
 def test_the_episode_reports_how_its_affordance_points_sit_on_the_true_region(block):
-    from graff.sim.affordance_points import point_set_gaps
+    from graff.sim.rewards import directed_distances
 
     _, truth = make(block).reset(seed=0, options={"yaw": 0.0})
     assert truth["affordance_point_error"] == 0.0  # ground truth: points on the region
@@ -390,7 +373,7 @@ def test_the_episode_reports_how_its_affordance_points_sit_on_the_true_region(bl
     _, _, _, _, step_info = surface.step(surface.unwrapped.hold_action())
     unwrapped = surface.unwrapped
     region = unwrapped.asset.affordance_points * unwrapped.object_scale
-    error, miss = point_set_gaps(unwrapped.tracker.local, region)
+    error, miss = directed_distances(unwrapped.tracker.local, region)
     assert info["affordance_point_error"] == step_info["affordance_point_error"] == error
     assert info["affordance_region_miss"] == step_info["affordance_region_miss"] == miss
     assert error > 0.001  # the block's surface reaches beyond its functional body

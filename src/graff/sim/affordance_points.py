@@ -38,23 +38,6 @@ def farthest_point_sampling(points: np.ndarray, n: int) -> np.ndarray:
     return np.resize(idx, n)
 
 
-def point_set_gaps(points: np.ndarray, region: np.ndarray) -> tuple[float, float]:
-    """How an affordance source's ``points`` sit on the true ``region`` (both (., 3), m):
-    the mean distance from each point to its nearest region point (*error*: 0 when every
-    point is on the region) and from each region point to its nearest point (*miss*: how
-    much of the region the points leave uncovered)."""
-    points, region = np.asarray(points, dtype=np.float64), np.asarray(region, dtype=np.float64)
-    if len(points) == 0 or len(region) == 0:
-        raise ValueError("point_set_gaps: needs at least one point and one region point")
-    nearest_region = np.full(len(points), np.inf)
-    miss_sum = 0.0
-    for start in range(0, len(region), 4096):  # bounded memory for large regions
-        gaps = np.linalg.norm(region[start : start + 4096, None, :] - points[None], axis=2)
-        nearest_region = np.minimum(nearest_region, gaps.min(axis=0))
-        miss_sum += float(gaps.min(axis=1).sum())
-    return float(nearest_region.mean()), miss_sum / len(region)
-
-
 class ResetScene(Protocol):
     """What an affordance source may look at when an episode starts (``GraspEnv`` is one)."""
 

@@ -38,13 +38,12 @@ from graff.sim.affordance_points import (
     GroundTruthSource,
     PointTracker,
     SurfaceSource,
-    point_set_gaps,
 )
 from graff.sim.camera import CameraPose, intrinsics
 from graff.sim.config import ConfigError, EnvConfig, reset_yaw_range
 from graff.sim.curriculum import ResetCurriculum
 from graff.sim.observations import observation_space, observe
-from graff.sim.rewards import chamfer_distance
+from graff.sim.rewards import chamfer_distance, directed_distances
 from graff.sim.start_states import StartStateBank, capture_state, restore_state
 from graff.sim.world import InstabilityMonitor, World, build_world
 
@@ -378,11 +377,11 @@ class GraspEnv(gym.Env):
 
     def _affordance_point_gaps(self, local_points: np.ndarray) -> tuple[float, float]:
         """How this episode's affordance points (object frame) sit on the true region
-        (:func:`point_set_gaps`: error, miss); NaN for a prior without points or an object
-        without a contact map."""
+        (:func:`~graff.sim.rewards.directed_distances`, points to region and back: error,
+        miss); NaN for a prior without points or an object without a contact map."""
         if not (self.config.uses_affordances and self.asset.has_contact_map):
             return float("nan"), float("nan")
-        return point_set_gaps(local_points, self.asset.affordance_points * self.object_scale)
+        return directed_distances(local_points, self.asset.affordance_points * self.object_scale)
 
     def _observe(self, state: task.StepState) -> dict[str, np.ndarray]:
         unit = self.actions.unit(self._target) if "targets" in self.config.obs else None

@@ -11,10 +11,19 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 
+def directed_distances(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """The two directed means between point sets (metres): from each point of ``a`` to its
+    nearest in ``b``, and from each point of ``b`` to its nearest in ``a``."""
+    if len(a) == 0 or len(b) == 0:
+        raise ValueError("directed_distances: needs at least one point in each set")
+    d = cdist(a, b)
+    return float(d.min(axis=1).sum() / len(a)), float(d.min(axis=0).sum() / len(b))
+
+
 def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric Chamfer distance between point sets (mean of the two directed means), metres."""
-    d = cdist(a, b)
-    return 0.5 * float(d.min(axis=1).sum() / len(a) + d.min(axis=0).sum() / len(b))
+    a_to_b, b_to_a = directed_distances(a, b)
+    return 0.5 * (a_to_b + b_to_a)
 
 
 def success_reward(held: bool) -> float:
