@@ -152,6 +152,43 @@ def test_a_checkpoint_of_a_run_exports_and_loads(tmp_path):
     assert np.array_equal(TrainedPolicy(out).act(obs), TrainedPolicy(checkpoint).act(obs))
 
 
+def _predicted_run(tmp_path: Path) -> Path:
+    """A run trained on predicted points of the Stage I checkpoint ``stage1/best.pt``
+    (never written), and the reproduce results file that made it."""
+    run = tmp_path / "run"
+    _make_run(run, "mlp", False)
+    options = {"affordance_source": "predicted", "affordance_checkpoint": "stage1/best.pt"}
+    write_json(run / "config.json", {"train": {}, "env_options": options, "seed": 0})
+    write_json(
+        tmp_path / "stage1.json",
+        {"command": "graff affordance reproduce --out stage1", "checkpoint": "stage1/best.pt",
+         "test": {"mean_iou": 0.73}},
+    )  # fmt: skip
+    return run
+
+
+def test_a_predicted_points_policy_names_how_to_rebuild_its_stage1(tmp_path, capsys):
+    run = _predicted_run(tmp_path)
+    out = export_policy(run, tmp_path / "shipped", stage1=tmp_path / "stage1.json")
+    record = json.loads((out / "stage1.json").read_text())
+    assert record["command"] == "graff affordance reproduce --out stage1"
+    assert record["checkpoint"] == "stage1/best.pt" and record["test_mean_iou"] == 0.73
+    assert main(["evaluate", str(out), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "stage1/best.pt: Stage I checkpoint of" in err
+    assert "rebuild it with `graff affordance reproduce --out stage1`" in err
+
+
+def test_stage1_results_of_another_checkpoint_are_refused(tmp_path):
+    run = _predicted_run(tmp_path)
+    write_json(tmp_path / "other.json", {"command": "x", "checkpoint": "elsewhere/best.pt"})
+    with pytest.raises(ValueError, match=r"made Stage I checkpoint elsewhere/best\.pt"):
+        export_policy(run, tmp_path / "shipped", stage1=tmp_path / "other.json")
+    write_json(run / "config.json", {"train": {}, "env_options": {}, "seed": 0})
+    with pytest.raises(ValueError, match="trained on predicted points; this one is not"):
+        export_policy(run, tmp_path / "shipped", stage1=tmp_path / "stage1.json")
+
+
 def _legacy_folder(tmp_path: Path) -> Path:
     """A policy folder of the old format: the run's pickles beside policy.json."""
     _make_run(tmp_path / "run", "mlp", False)

@@ -16,10 +16,20 @@ POLICIES = Path(__file__).resolve().parents[2] / "policies"
 SHIPPED = sorted(p.parent for p in POLICIES.glob("*/policy.json"))
 
 
+def _stage1_present(options: dict) -> bool:
+    """Whether a policy's Stage I checkpoint is here (a fresh clone rebuilds it: stage1.json)."""
+    checkpoint = options.get("affordance_checkpoint")
+    return options.get("affordance_source") != "predicted" or Path(str(checkpoint)).is_file()
+
+
 @pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
 def test_shipped_policy_loads_and_acts(folder: Path):
     policy = TrainedPolicy(folder)
-    env = gym.make("graff/Grasp-v0", **policy.env_options)
+    options = dict(policy.env_options)
+    if not _stage1_present(options):  # the same observations, from the true contact map
+        assert (folder / "stage1.json").is_file(), "a predicted-points policy names its Stage I"
+        options.update(affordance_source="ground_truth", affordance_checkpoint=None)
+    env = gym.make("graff/Grasp-v0", **options)
     policy.check_compatible(env.observation_space)
     obs, _ = env.reset(seed=0)
     assert env.action_space.contains(policy.act(obs))
@@ -45,6 +55,8 @@ def test_shipped_policy_reproduces_its_evaluation(folder: Path):
 
     expected = json.loads((folder / "evaluation.json").read_text())
     make_policy, options = policy_factory(str(folder))
+    if not _stage1_present(options):
+        pytest.skip(f"{options['affordance_checkpoint']} absent: rebuild it (stage1.json)")
     episodes = int(expected["config"]["episodes"])
     result = evaluate(
         make_policy,

@@ -220,6 +220,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{spec}: no such run directory (or use expert / random)")
         make_policy, trained_options = policy_factory(spec)
         options = _eval_options(trained_options, args)
+        check_stage1(spec, options)
         objects = args.objects or list(trained_options.get("object", ["mug"]))
         progress = not args.no_progress
         if args.mass_ratios:
@@ -256,6 +257,17 @@ def _evaluate(args: argparse.Namespace) -> int:
     else:
         print_table(results)
     return 0
+
+
+def check_stage1(policy: str, options: dict[str, Any]) -> None:
+    """Refuse, in one line naming the rebuild command, to evaluate with predicted points
+    whose Stage I checkpoint is absent."""
+    from graff.policy.folder import missing_stage1_error
+
+    checkpoint = options.get("affordance_checkpoint")
+    predicted = options.get("affordance_source") == "predicted"
+    if predicted and checkpoint and not Path(checkpoint).is_file():
+        raise missing_stage1_error(policy, checkpoint)
 
 
 def open_journal(

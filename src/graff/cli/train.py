@@ -133,6 +133,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--evaluation", type=Path, default=None, help="results.json to ship beside it"
     )
     export.add_argument(
+        "--stage1",
+        type=Path,
+        default=None,
+        metavar="RESULTS",
+        help="for a policy on predicted points: the graff affordance reproduce --results "
+        "file that made its Stage I checkpoint (recorded, so evaluation can say how to "
+        "rebuild it)",
+    )
+    export.add_argument(
         "--for-resume", action="store_true",
         help="copy what a resume needs (newest checkpoint, not the policy) to OUT",
     )  # fmt: skip
@@ -267,23 +276,26 @@ def _export(args: argparse.Namespace) -> int:
     from graff.policy.export import convert_legacy_policy, export_policy
 
     if args.convert_legacy is not None:
-        if any(v is not None for v in (args.run, args.out, args.checkpoint, args.evaluation)):
+        given = (args.run, args.out, args.checkpoint, args.evaluation, args.stage1)
+        if any(v is not None for v in given):
             raise ValueError(
-                "--convert-legacy FOLDER takes no RUN, --out, --checkpoint or --evaluation"
+                "--convert-legacy FOLDER takes no RUN, --out, --checkpoint, --evaluation or "
+                "--stage1"
             )
         print(f"converted {convert_legacy_policy(args.convert_legacy)} (pickles removed)")
         return 0
     if args.run is None or args.out is None:
         raise ValueError("give RUN --out FOLDER, or --convert-legacy FOLDER")
     if args.for_resume:
-        if args.checkpoint is not None or args.evaluation is not None:
-            raise ValueError("--for-resume takes no --checkpoint or --evaluation")
+        if any(v is not None for v in (args.checkpoint, args.evaluation, args.stage1)):
+            raise ValueError("--for-resume takes no --checkpoint, --evaluation or --stage1")
         from graff.policy.train import pack_for_resume
 
         out = pack_for_resume(args.run, args.out)
         print(f"packed {out}; continue with: graff train --resume {out}")
         return 0
-    print(f"exported to {export_policy(args.run, args.out, args.checkpoint, args.evaluation)}")
+    out = export_policy(args.run, args.out, args.checkpoint, args.evaluation, args.stage1)
+    print(f"exported to {out}")
     return 0
 
 

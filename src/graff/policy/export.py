@@ -15,6 +15,8 @@ from anyone is safe to load (format: :mod:`graff.policy.folder`)::
     training.json     env steps and wall-clock seconds of training (when the run has it)
     policy.json       where it came from: run, checkpoint, steps, seconds, seed, command
     evaluation.json   the evaluation it was shipped with (``--evaluation``), if given
+    stage1.json       for a policy that observes predicted points: its Stage I checkpoint's
+                      path, the command that rebuilds it and its IoU (``--stage1``)
     objects/NAME      the built-in objects it was trained on
 
 Folders of the old format (``model.zip`` and ``normalizer.pkl``, both pickles) are refused
@@ -47,6 +49,7 @@ from graff.policy.folder import (
     NORMALIZER,
     POLICY_JSON,
     SHIPPED_OBJECTS,
+    STAGE1_JSON,
     WEIGHTS,
     describe_network,
     is_policy_folder,
@@ -62,14 +65,18 @@ def export_policy(
     out: str | Path,
     checkpoint: str | Path | None = None,
     evaluation: str | Path | None = None,
+    stage1: str | Path | None = None,
 ) -> Path:
     """Write a run's final policy (or ``checkpoint``, a ``checkpoints/step_N.zip``) to the
     policy folder ``out``, checked to act exactly as the run's. Any ``model.zip`` or
-    ``normalizer.pkl`` of an older export in ``out`` is removed."""
+    ``normalizer.pkl`` of an older export in ``out`` is removed. ``stage1``: the results
+    file of the ``graff affordance reproduce`` that made the run's Stage I checkpoint
+    (recorded as ``stage1.json``, so evaluation can say how to rebuild it)."""
     run, out = Path(run), Path(out)
     if out.resolve() == run.resolve():
         raise ValueError(f"{out}: export to a folder other than the run's")
     config = read_json(run / "config.json", "run config (is this a graff run directory?)")
+    record = None if stage1 is None else stage1_record(config.get("env_options", {}), stage1)
     source = run if checkpoint is None else Path(checkpoint)
     policy = TrainedPolicy(source)  # a run's files, as evaluation resolves them
     if is_policy_folder(source):
@@ -86,6 +93,8 @@ def export_policy(
         training = read_json(run / "training.json")
     if evaluation is not None:
         write_json(out / "evaluation.json", read_json(evaluation, "evaluation results"))
+    if record is not None:
+        write_json(out / STAGE1_JSON, record)
     _ship_objects(config.get("env_options", {}), out / SHIPPED_OBJECTS)
     write_json(
         out / POLICY_JSON,
@@ -100,6 +109,27 @@ def export_policy(
         },
     )
     return out
+
+
+def stage1_record(env_options: dict[str, Any], results: str | Path) -> dict[str, Any]:
+    """``stage1.json`` for a policy trained with ``env_options``, from the results file of
+    the ``graff affordance reproduce`` run that wrote its Stage I checkpoint."""
+    checkpoint = env_options.get("affordance_checkpoint")
+    if env_options.get("affordance_source") != "predicted" or not checkpoint:
+        raise ValueError("--stage1 is for a policy trained on predicted points; this one is not")
+    found = read_json(results, "Stage I results")
+    made = found.get("checkpoint") if isinstance(found, dict) else None
+    if made is None or Path(made) != Path(checkpoint):
+        raise ValueError(
+            f"{results}: made Stage I checkpoint {made}, but the policy was trained with "
+            f"{checkpoint}"
+        )
+    return {
+        "checkpoint": str(checkpoint),
+        "command": found.get("command"),
+        "test_mean_iou": found.get("test", {}).get("mean_iou"),
+        "results": str(results),
+    }
 
 
 def convert_legacy_policy(folder: str | Path) -> Path:

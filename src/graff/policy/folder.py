@@ -42,6 +42,9 @@ NORMALIZER = "normalizer.npz"
 """Observation-normaliser statistics: ``KEY.mean``, ``KEY.var``, ``KEY.count`` per stream."""
 SHIPPED_OBJECTS = "objects"
 """Folder of an exported policy that holds the objects it was trained on."""
+STAGE1_JSON = "stage1.json"
+"""The Stage I model a policy's predicted points come from: checkpoint path, the command
+that rebuilds it, its test IoU (written by ``graff export --stage1``)."""
 
 LEGACY_FILES = ("model.zip", "normalizer.pkl")
 """The pickled files of the old format (and of training run directories)."""
@@ -69,6 +72,19 @@ def legacy_error(folder: str | Path) -> UnsafePolicyError:
         f"{folder}: a policy in the old pickled format (model.zip, normalizer.pkl: "
         "loading them can run code), not loaded; if you trust its source, convert it with "
         f"`{convert_command(folder)}`"
+    )
+
+
+def missing_stage1_error(policy: str | Path, checkpoint: str) -> FileNotFoundError:
+    """The refusal to evaluate ``policy`` with predicted points when its Stage I
+    ``checkpoint`` is absent: it names the rebuild command the folder records, if any."""
+    record_path = Path(policy) / STAGE1_JSON
+    record = read_json(record_path, "Stage I record") if record_path.is_file() else {}
+    command = record.get("command") if isinstance(record, dict) else None
+    rebuild = f"rebuild it with `{command}`, " if command else ""
+    return FileNotFoundError(
+        f"{checkpoint}: Stage I checkpoint of {policy} not found; {rebuild}give "
+        "--affordance-checkpoint PATH, or evaluate with --affordance-source ground_truth"
     )
 
 
