@@ -12,7 +12,7 @@ import graff  # noqa: F401
 from graff.evaluation.stability import perturb
 from graff.objects.asset import AssetError
 from graff.sim import entities
-from graff.sim.config import ConfigError
+from graff.sim.config import ConfigError, EnvConfig, NoiseConfig
 
 
 def make(block, **kwargs):
@@ -220,6 +220,22 @@ def test_noise_changes_observations_but_not_the_reward_definition(block):
     obs_noisy, _ = noisy.reset(seed=0)
     assert not np.allclose(obs_clean["proprio"], obs_noisy["proprio"])
     assert (obs_clean["proprio"] - obs_noisy["proprio"]).std() == pytest.approx(0.01, rel=0.3)
+
+
+def test_the_tracking_condition_freezes_points_without_gaussian_noise(block):
+    clean = make(block)
+    tracking = make(block, noise="tracking")
+    obs_clean, _ = clean.reset(seed=0)
+    obs_tracking, _ = tracking.reset(seed=0)
+    for key, value in obs_clean.items():  # no sensing noise: the same first observation
+        assert np.array_equal(value, obs_tracking[key]), key
+    noise = tracking.unwrapped.config.noise
+    assert noise.tracking_failure_rate == NoiseConfig.paper().tracking_failure_rate > 0
+    assert noise.proprio_std == noise.points_std == noise.action_std == 0.0
+    with pytest.raises(
+        ConfigError, match="unknown noise condition 'loud'; allowed: paper, tracking"
+    ):
+        EnvConfig(noise="loud")
 
 
 def test_pixel_noise_is_bounded(block):

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from graff.cli.options import add_config_options, overrides
+from graff.cli.sim import add_noise_option, noise_options
 from graff.sim.config import OBS_STREAMS, PRIORS
 
 RECORD_OPTIONS = ("per_object", "seed", "obs", "prior", "max_attempts", "action_noise")
@@ -32,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         parser, record_demos, RECORD_OPTIONS,
         choices={"obs": OBS_STREAMS, "prior": PRIORS}, metavars={"action_noise": "STD"},
     )  # fmt: skip
-    parser.add_argument("--noise", action="store_true", help="record with the paper's noise")
+    add_noise_option(parser, "record")
     parser.set_defaults(func=_record)
 
 
@@ -42,7 +43,7 @@ def _record(args: argparse.Namespace) -> int:
     records = record_demos(
         args.objects,
         args.out,
-        env={"noise": "paper"} if args.noise else None,
+        env=noise_options(args) or None,
         **overrides(args, record_demos, RECORD_OPTIONS),
     )
     for name, record in records.items():

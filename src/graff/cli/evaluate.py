@@ -9,7 +9,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from graff.cli.options import add_config_options, overrides
-from graff.cli.sim import add_affordance_options, add_task_options, affordance_options, task_options
+from graff.cli.sim import (
+    add_affordance_options,
+    add_noise_option,
+    add_task_options,
+    affordance_options,
+    noise_options,
+    task_options,
+)
 from graff.evaluation import metrics
 from graff.evaluation.journal import EpisodeJournal, journal_path
 
@@ -29,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("policies", nargs="+", metavar="RUN_OR_POLICY")
     parser.add_argument("--objects", nargs="+", help="objects (default: the run's training set)")
-    parser.add_argument("--noise", action="store_true", help="the paper's noisy sensing/actuation")
+    add_noise_option(parser, "evaluate")
     parser.add_argument("--mass-ratios", type=float, nargs="+", help="m/m0 grid (with scales)")
     parser.add_argument("--scale-ratios", type=float, nargs="+", help="s/s0 grid (with masses)")
     add_affordance_options(parser)
@@ -289,8 +296,7 @@ def open_journal(
 
 def _eval_options(trained: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
     options = {k: v for k, v in trained.items() if k != "object"}
-    if args.noise:
-        options["noise"] = "paper"
+    options.update(noise_options(args))
     options.update(affordance_options(args))
     options.update(task_options(args))
     return options

@@ -67,6 +67,22 @@ def task_options(args: argparse.Namespace) -> dict:
     return overrides(args, EnvConfig, TASK_FIELDS)
 
 
+def add_noise_option(parser: argparse.ArgumentParser, verb: str) -> None:
+    """``--noise [CONDITION]``: a named noise condition (a bare ``--noise`` is the paper's)."""
+    from graff.sim.config import NOISE_CONDITIONS
+
+    parser.add_argument(
+        "--noise", nargs="?", const="paper", choices=NOISE_CONDITIONS, metavar="CONDITION",
+        help=f"{verb} under noise: 'paper' (the paper's noisy sensing, actuation and "
+        "tracking failures; a bare --noise) or 'tracking' (its tracking failures alone)",
+    )  # fmt: skip
+
+
+def noise_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The env options :func:`add_noise_option`'s flag sets."""
+    return {"noise": args.noise} if args.noise else {}
+
+
 def add_affordance_options(parser: argparse.ArgumentParser) -> None:
     """``--affordance-source`` and ``--affordance-checkpoint``: where the affordance points
     come from (unset: the env's default, or a trained policy's own)."""

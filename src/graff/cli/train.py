@@ -9,7 +9,14 @@ from pathlib import Path
 
 from graff.cli.evaluate import add_workers_option
 from graff.cli.options import add_config_options, overrides
-from graff.cli.sim import add_affordance_options, add_task_options, affordance_options, task_options
+from graff.cli.sim import (
+    add_affordance_options,
+    add_noise_option,
+    add_task_options,
+    affordance_options,
+    noise_options,
+    task_options,
+)
 from graff.policy.config import (
     DEFAULT_PRESET,
     LR_SCHEDULES,
@@ -72,7 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--preset", choices=tuple(PRESETS), default=DEFAULT_PRESET)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--noise", action="store_true", help="train with the paper's noise")
+    add_noise_option(parser, "train")
     add_config_options(
         parser, TrainConfig, CURRICULUM_FIELDS,
         metavars={
@@ -331,7 +338,7 @@ def _train(args: argparse.Namespace) -> int:
             obs=None if args.obs is None else tuple(args.obs),
             seed=args.seed,
             env={
-                **({"noise": "paper"} if args.noise else {}),
+                **noise_options(args),
                 **task_options(args),
                 **affordance_options(args),
                 **({"reward_points": args.reward_points} if args.reward_points else {}),

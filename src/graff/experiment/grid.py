@@ -44,7 +44,11 @@ METHODS: dict[str, dict[str, str] | None] = {
     "none": {"prior": "none", "variant": "full"},
     "expert": None,  # the scripted expert: evaluated, not trained
 }
-CONDITIONS: dict[str, dict[str, Any]] = {"clean": {}, "noisy": {"noise": "paper"}}
+CONDITIONS: dict[str, dict[str, Any]] = {
+    "clean": {},
+    "noisy": {"noise": "paper"},
+    "tracking": {"noise": "tracking"},
+}
 GRID_KEYS = {
     "name",
     "methods",

@@ -61,6 +61,11 @@ class RewardScales:
     com: float = 1.0
 
 
+NOISE_CONDITIONS = ("paper", "tracking")
+"""Named noise conditions (``EnvConfig(noise=NAME)``): the paper's whole noisy condition, or
+its tracking failures alone (points freeze; no Gaussian noise)."""
+
+
 @dataclass(frozen=True)
 class NoiseConfig:
     """Sensing and actuation noise (all off by default; the paper's noisy condition is ``on``)."""
@@ -84,6 +89,18 @@ class NoiseConfig:
             tracking_failure_rate=0.02,
             tracking_failure_steps=20,
         )
+
+    @classmethod
+    def named(cls, name: str) -> NoiseConfig:
+        """The noise condition ``name``, one of :data:`NOISE_CONDITIONS`."""
+        check_choice("noise condition", name, NOISE_CONDITIONS)
+        paper = cls.paper()
+        if name == "tracking":
+            return cls(
+                tracking_failure_rate=paper.tracking_failure_rate,
+                tracking_failure_steps=paper.tracking_failure_steps,
+            )
+        return paper
 
 
 @dataclass(frozen=True)
@@ -150,8 +167,10 @@ class EnvConfig:
             object.__setattr__(self, "reward", _from_dict(RewardScales, self.reward, "reward"))
         if isinstance(self.noise, dict):
             object.__setattr__(self, "noise", _from_dict(NoiseConfig, self.noise, "noise"))
-        elif self.noise is True or self.noise == "paper":
+        elif self.noise is True:
             object.__setattr__(self, "noise", NoiseConfig.paper())
+        elif isinstance(self.noise, str):
+            object.__setattr__(self, "noise", NoiseConfig.named(self.noise))
         elif self.noise is None or self.noise is False:
             object.__setattr__(self, "noise", NoiseConfig())
         object.__setattr__(self, "image_size", tuple(self.image_size))
