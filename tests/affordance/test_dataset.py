@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -90,6 +91,45 @@ def test_resuming_with_other_settings_is_refused(tiny_data, tmp_path):
     shutil.copytree(tiny_data, copy)
     with pytest.raises(ValueError, match="other settings"):
         render_tiny(copy, ["mug"])
+
+
+def test_a_dataset_from_before_a_render_setting_resumes(tiny_data, tiny_objects, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny_data, copy)
+    manifest = load_manifest(copy)
+    del manifest["settings"]["render"]["views"]  # as written before the option existed
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    assert render_tiny(copy, tiny_objects)["samples"] == manifest["samples"]
+
+
+def _camera_angles(params: dict) -> tuple[float, float]:
+    """Azimuth and elevation (degrees) of a view's camera seen from the object."""
+    offset = np.asarray(params["camera"]["position"]) - np.asarray(params["object_position"])
+    azimuth = np.degrees(np.arctan2(offset[1], offset[0])) % 360
+    return float(azimuth), float(np.degrees(np.arcsin(offset[2] / np.linalg.norm(offset))))
+
+
+def test_around_views_circle_the_object_and_egocentric_ones_stay_put():
+    asset = resolve_object("mug")
+    angles = {}
+    for views in ("egocentric", "around"):
+        scene = SceneRenderer(asset, replace(TINY_RENDER, views=views))
+        try:
+            rendered = [scene.render(sample_rng(0, "mug", k)) for k in range(12)]
+        finally:
+            scene.close()
+        for view, _ in rendered:  # the object is in every crop
+            assert (view.geoms >= 0).any()
+        angles[views] = np.array([_camera_angles(params) for _, params in rendered])
+    ego, around = angles["egocentric"], angles["around"]
+    assert np.ptp(ego[:, 0]) < 45  # one camera, jittered by a few cm
+    assert len({int(a // 90) for a in around[:, 0]}) == 4  # every side of the object
+    assert around[:, 1].min() > 15 and around[:, 1].max() < 75  # 20-70 degrees, jittered
+
+
+def test_an_unknown_view_set_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown views 'behind'; allowed: egocentric, around"):
+        replace(TINY_RENDER, views="behind")
 
 
 def test_a_bad_object_name_fails_before_the_folder_is_claimed(tmp_path):

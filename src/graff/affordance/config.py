@@ -14,6 +14,12 @@ PRECISIONS = ("auto", "fp32", "bf16")
 """Stage I training precisions; ``auto`` resolves to one of the others on the machine."""
 IMAGE_SIZE = 256
 """Side (pixels) of the object-centred crops: both presets' input and rendering's default."""
+VIEW_SETS = ("egocentric", "around")
+"""Where Stage I's views are rendered from: the grasping task's egocentric camera, jittered
+(graff's default: the view the policy's first frame has), or cameras spread around the
+object, every azimuth over a range of elevations (as the paper renders its training set)."""
+AROUND_ELEVATION_DEG = (20.0, 70.0)
+"""Camera elevations (degrees above the table) of the ``around`` view set, uniform."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +161,7 @@ class Experiment:
         eval_instances: instances of each novel category.
         workers: render processes.
         seed: seed of the rendered views.
+        views: one of :data:`VIEW_SETS`, for every set rendered (training and evaluation).
         contactdb_root: ContactDB folder (default: found as :mod:`graff.objects.contactdb`
             finds it); without one the ContactDB set is skipped (and ``train_on="contactdb"``
             is an error).
@@ -172,9 +179,12 @@ class Experiment:
     eval_instances: int = 10
     workers: int = 2
     seed: int = 0
+    views: str = "egocentric"
     contactdb_root: str | Path | None = None
 
     def __post_init__(self) -> None:
+        if self.views not in VIEW_SETS:
+            raise ValueError(f"unknown views {self.views!r}; allowed: {', '.join(VIEW_SETS)}")
         if self.split not in SEEN_SPLITS:
             raise ValueError(f"unknown split {self.split!r}; allowed: {', '.join(SEEN_SPLITS)}")
         if self.train_on not in TRAIN_SETS:

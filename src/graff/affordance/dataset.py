@@ -118,13 +118,14 @@ def render_dataset(
     contactdb_root: str | Path | None = None,
     render: RenderConfig | None = None,
     progress: bool = True,
+    views: str = "egocentric",
 ) -> dict:
     """Render ``n_per_object`` samples of each object into ``out_dir``; return the manifest.
 
     A built-in category named without a seed (``"mug"``) is rendered as ``instances``
     instances (seeds 0 .. instances-1, samples spread over them round-robin); any other
     name (``"mug-3"``, ``"contactdb:mug"``, a path) is one instance. ``render`` overrides
-    ``image_size``. Rerunning with the same arguments resumes an interrupted run.
+    ``image_size`` and ``views``. Rerunning with the same arguments resumes an interrupted run.
 
     Args:
         objects: object names (see :func:`expand_objects` for the groups).
@@ -140,6 +141,7 @@ def render_dataset(
             ``GRAFF_CONTACTDB``).
         render: camera and image settings.
         progress: show a progress bar.
+        views: the view set, one of :data:`graff.affordance.config.VIEW_SETS`.
     """
     if not objects:
         raise ValueError("render_dataset: no objects given")
@@ -150,7 +152,7 @@ def render_dataset(
     for name in objects:  # a bad name fails now, before a manifest claims the folder
         if name not in builtin_names():
             resolve_object(name, contactdb_root=contactdb_root)
-    config = render or RenderConfig(image_size=image_size)
+    config = render or RenderConfig(image_size=image_size, views=views)
     out = Path(out_dir)
     settings = {
         "seed": seed,
@@ -212,7 +214,11 @@ def _previous_manifest(out: Path, settings: dict) -> dict | None:
     if not path.is_file():
         return None
     previous = read_json(path)
-    if previous.get("settings") != json.loads(json.dumps(settings)):
+    stored = previous.get("settings")
+    if isinstance(stored, dict) and isinstance(stored.get("render"), dict):
+        # render settings added since a dataset was written take their defaults
+        stored["render"] = {**json.loads(json.dumps(asdict(RenderConfig()))), **stored["render"]}
+    if stored != json.loads(json.dumps(settings)):
         raise ValueError(
             f"{path}: this folder holds a dataset rendered with other settings; "
             "use another --out or the same arguments to resume"

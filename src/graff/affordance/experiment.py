@@ -51,6 +51,7 @@ def reproduce(experiment: Experiment, out_dir: str | Path, results_path: str | P
         "seed": experiment.seed,
         "image_size": size,
         "workers": experiment.workers,
+        "views": experiment.views,
     }
     have_contactdb = bool(contactdb_names(experiment.contactdb_root))
     evaluation: dict[str, Any] = {

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from graff.affordance.config import IMAGE_SIZE
+from graff.affordance.config import AROUND_ELEVATION_DEG, IMAGE_SIZE, VIEW_SETS
 from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, render_object_view
 from graff.objects.asset import ObjectAsset
 from graff.sim import entities
@@ -44,6 +44,9 @@ class RenderConfig:
         look_jitter_m: offset of the point the camera looks at, uniform per axis.
         hand_pose_probability: chance of a random hand pose (raised arm, random fingers).
         recolour_probability: chance of a random object colour instead of its own.
+        views: ``"egocentric"`` (the task's camera, jittered) or ``"around"`` (a camera at
+            any azimuth, an elevation in :data:`AROUND_ELEVATION_DEG` and the egocentric
+            camera's distance +-10 %, looking at the object's centre, with the same jitter).
     """
 
     image_size: int = IMAGE_SIZE
@@ -54,8 +57,11 @@ class RenderConfig:
     look_jitter_m: float = 0.03
     hand_pose_probability: float = 0.3
     recolour_probability: float = 0.5
+    views: str = "egocentric"
 
     def __post_init__(self) -> None:
+        if self.views not in VIEW_SETS:
+            raise ValueError(f"unknown views {self.views!r}; allowed: {', '.join(VIEW_SETS)}")
         if self.yaw_range_deg is not None:
             object.__setattr__(self, "yaw_range_deg", tuple(self.yaw_range_deg))
         if self.image_size < 8 or self.render_size < self.image_size:
@@ -122,6 +128,21 @@ class SceneRenderer:
         half = np.deg2rad(yaw) / 2
         data.qpos[adr + 3 : adr + 7] = [np.cos(half), 0.0, 0.0, np.sin(half)]
         model.geom_rgba[self._object_geoms] = colour if recoloured else self._colour
+        body = model.body(entities.OBJECT_BODY).id
+        if cfg.views == "around":  # drawn after the egocentric draws: those stay as they were
+            azimuth = rng.uniform(0.0, 2 * np.pi)
+            elevation = np.deg2rad(rng.uniform(*AROUND_ELEVATION_DEG))
+            distance = np.linalg.norm(self._ego_position - self._ego_target) * rng.uniform(0.9, 1.1)
+            mujoco.mj_forward(model, data)
+            centre = bounding_sphere(
+                self.asset, self.asset.scale, data.xpos[body], data.xmat[body].reshape(3, 3)
+            )[0]
+            direction = np.array([
+                np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ])  # fmt: skip
+            position = centre + distance * direction + (position - self._ego_position)
+            target = centre + (target - self._ego_target)
         rotation = entities.look_at_xyaxes(position, target).reshape(2, 3)
         matrix = np.column_stack([rotation[0], rotation[1], np.cross(rotation[0], rotation[1])])
         quat = np.zeros(4)
@@ -129,7 +150,6 @@ class SceneRenderer:
         model.cam_pos[self._camera], model.cam_quat[self._camera] = position, quat
         mujoco.mj_forward(model, data)
 
-        body = model.body(entities.OBJECT_BODY).id
         sphere = bounding_sphere(
             self.asset, self.asset.scale, data.xpos[body], data.xmat[body].reshape(3, 3)
         )

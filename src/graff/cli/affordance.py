@@ -12,6 +12,7 @@ from graff.affordance.config import (
     PRECISIONS,
     SEEN_SPLITS,
     TRAIN_SETS,
+    VIEW_SETS,
     Experiment,
     TrainConfig,
 )
@@ -24,11 +25,13 @@ TRAIN_FIELDS = (
 """Stage I ``TrainConfig`` fields ``graff affordance train`` offers as options."""
 EXPERIMENT_FIELDS = (
     "train_on", "epochs", "precision", "threads", "per_object", "instances", "split",
-    "eval_per_object", "eval_instances", "workers", "seed",
+    "eval_per_object", "eval_instances", "workers", "seed", "views",
 )  # fmt: skip
 """``Experiment`` fields ``graff affordance reproduce`` offers as options."""
 
-RENDER_OPTIONS = ("n_per_object", "instances", "seed", "workers", "image_size", "split")
+RENDER_OPTIONS = (
+    "n_per_object", "instances", "seed", "workers", "image_size", "split", "views",
+)  # fmt: skip
 """Parameters of :func:`graff.affordance.dataset.render_dataset` offered as options."""
 
 _OBJECTS_HELP = (
@@ -58,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     add_config_options(
         render, render_dataset, RENDER_OPTIONS, flags={"n_per_object": ("--per-object",)},
-        choices={"split": SPLIT_RULES}, metavars={"n_per_object": "K"},
+        choices={"split": SPLIT_RULES, "views": VIEW_SETS}, metavars={"n_per_object": "K"},
     )  # fmt: skip
     add_contactdb_option(render)
     render.set_defaults(func=_render)
@@ -144,7 +147,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_config_options(
         reproduce, Experiment, EXPERIMENT_FIELDS, flags={"per_object": ("--per-object",)},
-        choices={"train_on": TRAIN_SETS, "split": SEEN_SPLITS, "precision": PRECISIONS},
+        choices={"train_on": TRAIN_SETS, "split": SEEN_SPLITS, "precision": PRECISIONS,
+                 "views": VIEW_SETS},
     )  # fmt: skip
     add_contactdb_option(reproduce)
     reproduce.set_defaults(func=_reproduce)
