@@ -161,7 +161,8 @@ class Experiment:
         eval_instances: instances of each novel category.
         workers: render processes.
         seed: seed of the rendered views.
-        views: one of :data:`VIEW_SETS`, for every set rendered (training and evaluation).
+        views: one of :data:`VIEW_SETS`, for every set rendered (training and evaluation);
+            checked where the first set's ``RenderConfig`` is made, before any rendering.
         contactdb_root: ContactDB folder (default: found as :mod:`graff.objects.contactdb`
             finds it); without one the ContactDB set is skipped (and ``train_on="contactdb"``
             is an error).
@@ -183,8 +184,6 @@ class Experiment:
     contactdb_root: str | Path | None = None
 
     def __post_init__(self) -> None:
-        if self.views not in VIEW_SETS:
-            raise ValueError(f"unknown views {self.views!r}; allowed: {', '.join(VIEW_SETS)}")
         if self.split not in SEEN_SPLITS:
             raise ValueError(f"unknown split {self.split!r}; allowed: {', '.join(SEEN_SPLITS)}")
         if self.train_on not in TRAIN_SETS:

@@ -21,7 +21,7 @@ from graff.affordance.view import CROP_MARGIN, ObjectView, bounding_sphere, rend
 from graff.objects.asset import ObjectAsset
 from graff.sim import entities
 from graff.sim.camera import RGBDRenderer
-from graff.sim.config import reset_yaw_range
+from graff.sim.config import check_choice, reset_yaw_range
 
 VIEW_CAMERA = "affordance_view"
 """The movable camera added to each scene for the perturbed egocentric views."""
@@ -60,8 +60,7 @@ class RenderConfig:
     views: str = "egocentric"
 
     def __post_init__(self) -> None:
-        if self.views not in VIEW_SETS:
-            raise ValueError(f"unknown views {self.views!r}; allowed: {', '.join(VIEW_SETS)}")
+        check_choice("views", self.views, VIEW_SETS, ValueError)
         if self.yaw_range_deg is not None:
             object.__setattr__(self, "yaw_range_deg", tuple(self.yaw_range_deg))
         if self.image_size < 8 or self.render_size < self.image_size:
