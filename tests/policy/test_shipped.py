@@ -10,23 +10,17 @@ import pytest
 
 import graff  # noqa: F401
 from graff.policy.agent import TrainedPolicy
-from graff.policy.folder import LEGACY_FILES, NETWORK_JSON
+from graff.policy.folder import LEGACY_FILES, NETWORK_JSON, absent_stage1
 
 POLICIES = Path(__file__).resolve().parents[2] / "policies"
 SHIPPED = sorted(p.parent for p in POLICIES.glob("*/policy.json"))
-
-
-def _stage1_present(options: dict) -> bool:
-    """Whether a policy's Stage I checkpoint is here (a fresh clone rebuilds it: stage1.json)."""
-    checkpoint = options.get("affordance_checkpoint")
-    return options.get("affordance_source") != "predicted" or Path(str(checkpoint)).is_file()
 
 
 @pytest.mark.parametrize("folder", SHIPPED, ids=[p.name for p in SHIPPED])
 def test_shipped_policy_loads_and_acts(folder: Path):
     policy = TrainedPolicy(folder)
     options = dict(policy.env_options)
-    if not _stage1_present(options):  # the same observations, from the true contact map
+    if absent_stage1(options):  # the same observations, from the true contact map
         assert (folder / "stage1.json").is_file(), "a predicted-points policy names its Stage I"
         options.update(affordance_source="ground_truth", affordance_checkpoint=None)
     env = gym.make("graff/Grasp-v0", **options)
@@ -55,7 +49,7 @@ def test_shipped_policy_reproduces_its_evaluation(folder: Path):
 
     expected = json.loads((folder / "evaluation.json").read_text())
     make_policy, options = policy_factory(str(folder))
-    if not _stage1_present(options):
+    if absent_stage1(options):
         pytest.skip(f"{options['affordance_checkpoint']} absent: rebuild it (stage1.json)")
     episodes = int(expected["config"]["episodes"])
     result = evaluate(

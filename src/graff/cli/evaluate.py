@@ -269,11 +269,10 @@ def _evaluate(args: argparse.Namespace) -> int:
 def check_stage1(policy: str, options: dict[str, Any]) -> None:
     """Refuse, in one line naming the rebuild command, to evaluate with predicted points
     whose Stage I checkpoint is absent."""
-    from graff.policy.folder import missing_stage1_error
+    from graff.policy.folder import absent_stage1, missing_stage1_error
 
-    checkpoint = options.get("affordance_checkpoint")
-    predicted = options.get("affordance_source") == "predicted"
-    if predicted and checkpoint and not Path(checkpoint).is_file():
+    checkpoint = absent_stage1(options)
+    if checkpoint is not None:
         raise missing_stage1_error(policy, checkpoint)
 
 

@@ -75,6 +75,15 @@ def legacy_error(folder: str | Path) -> UnsafePolicyError:
     )
 
 
+def absent_stage1(options: Mapping[str, Any]) -> str | None:
+    """The Stage I checkpoint env ``options`` read predicted points from, if it is absent
+    (None when they need none or it is there)."""
+    checkpoint = options.get("affordance_checkpoint")
+    if options.get("affordance_source") != "predicted" or not checkpoint:
+        return None
+    return None if Path(checkpoint).is_file() else str(checkpoint)
+
+
 def missing_stage1_error(policy: str | Path, checkpoint: str) -> FileNotFoundError:
     """The refusal to evaluate ``policy`` with predicted points when its Stage I
     ``checkpoint`` is absent: it names the rebuild command the folder records, if any."""
