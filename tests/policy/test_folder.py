@@ -179,6 +179,16 @@ def test_a_predicted_points_policy_names_how_to_rebuild_its_stage1(tmp_path, cap
     assert "rebuild it with `graff affordance reproduce --out stage1`" in err
 
 
+def test_checkpoint_evaluations_refuse_a_run_whose_stage1_is_absent(tmp_path):
+    from graff.evaluation.protocol import EvalConfig
+    from graff.experiment.checkpoint_eval import evaluate_checkpoints
+
+    run = _predicted_run(tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"stage1/best\.pt: Stage I checkpoint of"):
+        evaluate_checkpoints(run, EvalConfig(episodes=1))
+    assert not (run / "evaluations").exists()
+
+
 def test_stage1_results_of_another_checkpoint_are_refused(tmp_path):
     run = _predicted_run(tmp_path)
     write_json(tmp_path / "other.json", {"command": "x", "checkpoint": "elsewhere/best.pt"})

@@ -20,6 +20,7 @@ import numpy as np
 from graff.evaluation.protocol import EvalConfig, evaluate
 from graff.experiment.policies import policy_factory
 from graff.io import read_json, write_json
+from graff.policy.folder import absent_stage1, missing_stage1_error
 
 CHECKPOINT_NAME = re.compile(r"step_(\d+)\.zip")
 
@@ -76,7 +77,8 @@ def evaluate_checkpoints(
     ``RUN/evaluations/`` under a name holding the step, the episode count and the seed; a
     cached file made with other settings is evaluated again. A cached result whose
     checkpoint file is gone (a run folder that keeps only its newest checkpoint) still
-    counts.
+    counts. A run on predicted points whose Stage I checkpoint is absent is refused before
+    its first evaluation.
     """
     run = Path(run)
     cache = run / "evaluations"
@@ -90,6 +92,8 @@ def evaluate_checkpoints(
                 results[step] = saved["mean"]
                 continue
         make_policy, trained = policy_factory(str(checkpoint))
+        if (stage1 := absent_stage1(trained)) is not None:
+            raise missing_stage1_error(run, stage1)
         names = objects or list(trained.get("object", ["mug"]))
         evaluation = evaluate(make_policy, names, trained, config, progress, workers=workers)
         result = evaluation.to_json()
