@@ -177,6 +177,10 @@ def test_a_predicted_points_policy_names_how_to_rebuild_its_stage1(tmp_path, cap
     err = capsys.readouterr().err
     assert "stage1/best.pt: Stage I checkpoint of" in err
     assert "rebuild it with `graff affordance reproduce --out stage1`" in err
+    video = tmp_path / "episode.mp4"
+    assert main(["sim", "video", "--policy", str(out), "--out", str(video)]) == 2
+    assert "rebuild it with `graff affordance reproduce --out stage1`" in capsys.readouterr().err
+    assert not video.exists()
 
 
 def test_checkpoint_evaluations_refuse_a_run_whose_stage1_is_absent(tmp_path):

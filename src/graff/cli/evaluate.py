@@ -216,6 +216,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         write_results,
     )
     from graff.experiment.policies import policy_factory
+    from graff.policy.folder import require_stage1
 
     config = eval_config(args)
     if bool(args.mass_ratios) != bool(args.scale_ratios):
@@ -227,7 +228,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{spec}: no such run directory (or use expert / random)")
         make_policy, trained_options = policy_factory(spec)
         options = _eval_options(trained_options, args)
-        check_stage1(spec, options)
+        require_stage1(spec, options)
         objects = args.objects or list(trained_options.get("object", ["mug"]))
         progress = not args.no_progress
         if args.mass_ratios:
@@ -264,16 +265,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     else:
         print_table(results)
     return 0
-
-
-def check_stage1(policy: str, options: dict[str, Any]) -> None:
-    """Refuse, in one line naming the rebuild command, to evaluate with predicted points
-    whose Stage I checkpoint is absent."""
-    from graff.policy.folder import absent_stage1, missing_stage1_error
-
-    checkpoint = absent_stage1(options)
-    if checkpoint is not None:
-        raise missing_stage1_error(policy, checkpoint)
 
 
 def open_journal(

@@ -129,10 +129,15 @@ def _make_env(args: argparse.Namespace, render_mode: str | None = None, base: di
     import gymnasium as gym
 
     import graff  # noqa: F401  (registers the env)
+
+    return gym.make("graff/Grasp-v0", render_mode=render_mode, **env_options(args, base))
+
+
+def env_options(args: argparse.Namespace, base: dict | None = None) -> dict[str, Any]:
+    """The env options of the flags given, on top of ``base`` options (a trained policy's)."""
     from graff.sim.config import EnvConfig
 
-    options = {**(base or {}), **overrides(args, EnvConfig, ENV_FIELDS), **task_options(args)}
-    return gym.make("graff/Grasp-v0", render_mode=render_mode, **options)
+    return {**(base or {}), **overrides(args, EnvConfig, ENV_FIELDS), **task_options(args)}
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -171,7 +176,10 @@ def _video(args: argparse.Namespace) -> int:
             raise FileNotFoundError(
                 f"--policy {args.policy}: no such policy (or one of {', '.join(POLICIES)})"
             )
+        from graff.policy.folder import require_stage1
+
         make_policy, trained = policy_factory(args.policy)
+        require_stage1(args.policy, env_options(args, trained))
         env = _make_env(args, render_mode="rgb_array", base=trained)
         policy = make_policy(env)
     summary = record_episode(env, policy, args.out, seed=args.seed, yaw=args.yaw)

@@ -20,7 +20,7 @@ import numpy as np
 from graff.evaluation.protocol import EvalConfig, evaluate
 from graff.experiment.policies import policy_factory
 from graff.io import read_json, write_json
-from graff.policy.folder import absent_stage1, missing_stage1_error
+from graff.policy.folder import require_stage1
 
 CHECKPOINT_NAME = re.compile(r"step_(\d+)\.zip")
 
@@ -92,8 +92,7 @@ def evaluate_checkpoints(
                 results[step] = saved["mean"]
                 continue
         make_policy, trained = policy_factory(str(checkpoint))
-        if (stage1 := absent_stage1(trained)) is not None:
-            raise missing_stage1_error(run, stage1)
+        require_stage1(run, trained)
         names = objects or list(trained.get("object", ["mug"]))
         evaluation = evaluate(make_policy, names, trained, config, progress, workers=workers)
         result = evaluation.to_json()

@@ -97,6 +97,14 @@ def missing_stage1_error(policy: str | Path, checkpoint: str) -> FileNotFoundErr
     )
 
 
+def require_stage1(policy: str | Path, options: Mapping[str, Any]) -> None:
+    """Refuse, in one line naming the rebuild command, to run ``policy`` with predicted
+    points (env ``options``) whose Stage I checkpoint is absent."""
+    checkpoint = absent_stage1(options)
+    if checkpoint is not None:
+        raise missing_stage1_error(policy, checkpoint)
+
+
 def is_policy_folder(folder: Path) -> bool:
     """Whether ``folder`` is a policy folder in this format (it has ``network.json``)."""
     return (folder / NETWORK_JSON).is_file()
