@@ -59,6 +59,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_contactdb_option(compare)
     compare.set_defaults(func=_compare)
 
+    symmetry = actions.add_parser(
+        "symmetry",
+        help="how much each object's look says where its contact map is, over its yaws",
+        description=(
+            "For each object: how far its shape is from symmetric about the vertical over "
+            "its yaw range (cm, area-weighted mean distance of the turned surface to the "
+            "original), and the best surface IoU with the affordance region of a map that "
+            "cannot tell the turn (the contact map averaged over the range): near 1 where "
+            "the look need not tell, low where a symmetric shape hides a one-sided map."
+        ),
+    )
+    symmetry.add_argument(
+        "names", nargs="*", metavar="OBJECT",
+        help="objects (default: the built-in seen categories and the ContactDB scans found)",
+    )  # fmt: skip
+    symmetry.add_argument("--out", type=Path, metavar="FILE.json", help="also write JSON here")
+    add_contactdb_option(symmetry)
+    symmetry.set_defaults(func=_symmetry)
+
     show = actions.add_parser(
         "show",
         help="render an object with its contact map",
@@ -156,6 +175,31 @@ def _compare(args: argparse.Namespace) -> int:
     if args.out:
         command = "graff objects compare --out " + str(args.out)
         write_json(args.out, {"command": command, "per_category": rows})
+    return 0
+
+
+def _symmetry(args: argparse.Namespace) -> int:
+    from graff.io import command_line
+    from graff.objects.builtin import CATEGORIES
+    from graff.objects.contactdb import contactdb_names
+    from graff.objects.registry import CONTACTDB_PREFIX
+    from graff.objects.symmetry import symmetry_row
+
+    names = args.names or [
+        *(name for name, spec in CATEGORIES.items() if spec.split == "seen"),
+        *(CONTACTDB_PREFIX + name for name in contactdb_names(args.contactdb_root)),
+    ]
+    rows = {}
+    print(f"{'object':22s} {'yaws':>9s} {'asymmetry cm':>12s} {'yaw-blind IoU':>13s}")
+    for name in names:
+        row = symmetry_row(resolve_object(name, contactdb_root=args.contactdb_root))
+        rows[name] = row
+        low, high = row["yaw_range_deg"]
+        blind = "-" if row["yaw_blind_iou"] is None else f"{row['yaw_blind_iou']:.3f}"
+        yaws = f"{low:.0f}-{high:.0f}"
+        print(f"{name:22s} {yaws:>9s} {row['yaw_symmetry_error_cm']:12.2f} {blind:>13s}")
+    if args.out:
+        write_json(args.out, {"command": command_line(), "per_object": rows})
     return 0
 
 
