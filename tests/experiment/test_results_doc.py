@@ -25,6 +25,11 @@ def test_results_doc_shows_each_file_with_its_command(tmp_path):
             {"yaw_low": 270.0, "yaw_high": 360.0, "success": None}]  # fmt: skip
     by_yaw = {"command": "graff yaws e.csv", "tables": {"policy": {"object": "mug", "bins": bins}}}
     (results / "by_yaw.json").write_text(json.dumps(by_yaw))
+    symmetry = {"command": "graff objects symmetry", "symmetry": {
+        "cup": {"yaw_range_deg": [180, 360], "yaw_symmetry_error_cm": 0.06, "yaw_blind_iou": 0.254},
+        "box": {"yaw_range_deg": [0, 360], "yaw_symmetry_error_cm": 2.5, "yaw_blind_iou": None},
+    }}  # fmt: skip
+    (results / "symmetry.json").write_text(json.dumps(symmetry))
     out = tmp_path / "results.md"
     assert main(["results", "--results", str(results), "--out", str(out)]) == 0
     text = out.read_text()
@@ -35,6 +40,7 @@ def test_results_doc_shows_each_file_with_its_command(tmp_path):
     assert "## bench" in text and "| raw | 1.5 |" in text
     assert "| start yaw ° | policy: success % |" in text
     assert "| 180-270 | 90 |" in text and "| 270-360 | - |" in text
+    assert "| cup | 180-360 | 0.06 | 0.254 |" in text and "| box | 0-360 | 2.50 | - |" in text
 
 
 def test_results_doc_shows_the_optional_metrics_a_file_measured(tmp_path):

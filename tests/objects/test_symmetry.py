@@ -88,7 +88,7 @@ def test_cli_prints_and_writes_each_object(tmp_path, capsys):
     assert main(["objects", "symmetry", "door_knob", "hammer", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "door_knob" in printed and "hammer" in printed
-    rows = json.loads(out.read_text())["per_object"]
+    rows = json.loads(out.read_text())["symmetry"]
     # A knob is turned about its own axis; a hammer is not.
     assert (
         rows["door_knob"]["yaw_symmetry_error_cm"] < 0.5 < rows["hammer"]["yaw_symmetry_error_cm"]

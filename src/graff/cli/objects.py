@@ -199,7 +199,7 @@ def _symmetry(args: argparse.Namespace) -> int:
         yaws = f"{low:.0f}-{high:.0f}"
         print(f"{name:22s} {yaws:>9s} {row['yaw_symmetry_error_cm']:12.2f} {blind:>13s}")
     if args.out:
-        write_json(args.out, {"command": command_line(), "per_object": rows})
+        write_json(args.out, {"command": command_line(), "symmetry": rows})
     return 0
 
 

@@ -85,6 +85,21 @@ def _per_category_table(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _symmetry_table(result: dict[str, Any]) -> list[str]:
+    """``graff objects symmetry``: how far each shape is from symmetric about the vertical
+    over its yaws, and the yaw-blind IoU of its contact map."""
+    lines = ["| object | yaws ° | asymmetry cm | yaw-blind IoU |", "|---|---|---|---|"]
+    for name, row in result["symmetry"].items():
+        low, high = row["yaw_range_deg"]
+        blind = row["yaw_blind_iou"]
+        lines.append(
+            f"| {name} | {low:.0f}-{high:.0f} | {row['yaw_symmetry_error_cm']:.2f} | "
+            + ("-" if blind is None else f"{blind:.3f}")
+            + " |"
+        )
+    return lines
+
+
 def _by_yaw_tables(result: dict[str, Any]) -> list[str]:
     """``graff yaws``: success per bin of start yaw, one column per table."""
     tables = result["tables"]
@@ -126,10 +141,13 @@ def render_result(name: str, result: dict[str, Any]) -> list[str]:
         lines += _per_category_table(result)
     if "tables" in result:
         lines += _by_yaw_tables(result)
+    if "symmetry" in result:
+        lines += _symmetry_table(result)
     for key in ("env", "training"):  # graff bench
         if isinstance(result.get(key), dict):
             lines += [f"**{key}**", "", *_scalars(result[key]), ""]
-    if not any(k in result for k in ("per_object", "per_category", "tables", "env", "training")):
+    tabled = ("per_object", "per_category", "tables", "symmetry", "env", "training")
+    if not any(k in result for k in tabled):
         lines += _scalars(result)
     return [*lines, ""]
 
