@@ -325,12 +325,18 @@ def rest_extents(vertices: np.ndarray) -> np.ndarray:
     return np.sort(np.append(rectangle, np.ptp(vertices[:, 2])))[::-1]
 
 
+def vertex_areas(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Each vertex's share of ``mesh``'s surface: a third of its faces' area."""
+    area = np.zeros(len(mesh.vertices))
+    np.add.at(area, np.asarray(mesh.faces).ravel(), np.repeat(mesh.area_faces / 3, 3))
+    return area
+
+
 def contact_coverage(mesh: trimesh.Trimesh, contact: np.ndarray | None) -> float:
     """Share of ``mesh``'s surface area whose per-vertex ``contact`` exceeds 0.5 (0 if None)."""
     if contact is None:
         return 0.0
-    area = np.zeros(len(mesh.vertices))
-    np.add.at(area, np.asarray(mesh.faces).ravel(), np.repeat(mesh.area_faces / 3, 3))
+    area = vertex_areas(mesh)
     return float(area[np.asarray(contact) > AFFORDANCE_THRESHOLD].sum() / area.sum())
 
 

@@ -16,18 +16,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from graff.objects.asset import ObjectAsset
+from graff.objects.asset import ObjectAsset, vertex_areas
 
 TURNS = 12
 """Turns about the vertical (evenly spaced over the yaw range) that the measures average."""
-
-
-def vertex_areas(asset: ObjectAsset) -> np.ndarray:
-    """Each visual vertex's share of the surface: a third of its faces' area."""
-    mesh = asset.visual
-    areas = np.zeros(len(mesh.vertices))
-    np.add.at(areas, np.asarray(mesh.faces).ravel(), np.repeat(mesh.area_faces / 3.0, 3))
-    return areas
 
 
 def turned_vertices(
@@ -60,7 +52,7 @@ def yaw_symmetry_error(
     vertex, averaged over the turns: near the mesh's vertex spacing for a shape symmetric
     about the vertical, centimetres for a mug's handle or a hammer."""
     tree = cKDTree(np.asarray(asset.visual.vertices))
-    weights = vertex_areas(asset)
+    weights = vertex_areas(asset.visual)
     distances = [tree.query(turned)[0] for turned in turned_vertices(asset, turns, yaw_range_deg)]
     return float(np.mean([np.average(d, weights=weights) for d in distances]))
 
@@ -84,7 +76,7 @@ def yaw_blind_iou(
         [contact[tree.query(t)[1]] for t in turned_vertices(asset, turns, yaw_range_deg)],
         axis=0,
     )
-    return best_threshold_iou(averaged, truth, vertex_areas(asset))
+    return best_threshold_iou(averaged, truth, vertex_areas(asset.visual))
 
 
 def best_threshold_iou(scores: np.ndarray, truth: np.ndarray, weights: np.ndarray) -> float:
