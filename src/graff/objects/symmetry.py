@@ -45,24 +45,39 @@ def turned_vertices(
     return turned
 
 
-def yaw_symmetry_error(
+def nearest_after_turns(
     asset: ObjectAsset, turns: int = TURNS, yaw_range_deg: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each turn and turned vertex, the distance (m) to the nearest original vertex and
+    that vertex's index: two (turns, V) arrays, from one k-d tree."""
+    tree = cKDTree(np.asarray(asset.visual.vertices))
+    distances, indices = tree.query(turned_vertices(asset, turns, yaw_range_deg))
+    return distances, indices
+
+
+def yaw_symmetry_error(
+    asset: ObjectAsset,
+    turns: int = TURNS,
+    yaw_range_deg: tuple[float, float] | None = None,
+    nearest: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> float:
     """Area-weighted mean distance (m) from the turned surface to the nearest original
     vertex, averaged over the turns: near the mesh's vertex spacing for a shape symmetric
-    about the vertical, centimetres for a mug's handle or a hammer."""
-    tree = cKDTree(np.asarray(asset.visual.vertices))
-    weights = vertex_areas(asset.visual)
-    distances = [tree.query(turned)[0] for turned in turned_vertices(asset, turns, yaw_range_deg)]
-    return float(np.mean([np.average(d, weights=weights) for d in distances]))
+    about the vertical, centimetres for a mug's handle or a hammer. ``nearest``: a
+    :func:`nearest_after_turns` result to reuse."""
+    distances, _ = nearest or nearest_after_turns(asset, turns, yaw_range_deg)
+    return float(np.mean(np.average(distances, axis=1, weights=vertex_areas(asset.visual))))
 
 
 def yaw_blind_iou(
-    asset: ObjectAsset, turns: int = TURNS, yaw_range_deg: tuple[float, float] | None = None
+    asset: ObjectAsset,
+    turns: int = TURNS,
+    yaw_range_deg: tuple[float, float] | None = None,
+    nearest: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> float:
     """The best area-weighted IoU with the affordance region (contact > 0.5) of the
     contact map averaged over ``turns`` turns across the yaw range, thresholded at the best
-    of its levels.
+    of its levels. ``nearest``: a :func:`nearest_after_turns` result to reuse.
 
     Raises ValueError for an object without a contact map or with an empty region."""
     if asset.contact is None:
@@ -70,12 +85,8 @@ def yaw_blind_iou(
     truth = asset.affordance_mask
     if not truth.any():
         raise ValueError(f"{asset.name}: the affordance region (contact > 0.5) is empty")
-    tree = cKDTree(np.asarray(asset.visual.vertices))
-    contact = np.asarray(asset.contact, dtype=float)
-    averaged = np.mean(
-        [contact[tree.query(t)[1]] for t in turned_vertices(asset, turns, yaw_range_deg)],
-        axis=0,
-    )
+    _, indices = nearest or nearest_after_turns(asset, turns, yaw_range_deg)
+    averaged = np.asarray(asset.contact, dtype=float)[indices].mean(axis=0)
     return best_threshold_iou(averaged, truth, vertex_areas(asset.visual))
 
 
@@ -92,14 +103,14 @@ def best_threshold_iou(scores: np.ndarray, truth: np.ndarray, weights: np.ndarra
 
 def symmetry_row(asset: ObjectAsset, turns: int = TURNS) -> dict:
     """One object's yaw range, :func:`yaw_symmetry_error` (cm) and :func:`yaw_blind_iou`
-    (None without an affordance region)."""
-    blind = (
-        yaw_blind_iou(asset, turns)
-        if asset.contact is not None and asset.affordance_mask.any()
-        else None
-    )
+    (None without an affordance region), from one nearest-vertex search."""
+    nearest = nearest_after_turns(asset, turns)
+    try:
+        blind: float | None = round(yaw_blind_iou(asset, nearest=nearest), 3)
+    except ValueError:  # no contact map, or an empty region
+        blind = None
     return {
         "yaw_range_deg": list(asset.yaw_range_deg),
-        "yaw_symmetry_error_cm": round(100 * yaw_symmetry_error(asset, turns), 2),
-        "yaw_blind_iou": None if blind is None else round(blind, 3),
+        "yaw_symmetry_error_cm": round(100 * yaw_symmetry_error(asset, nearest=nearest), 2),
+        "yaw_blind_iou": blind,
     }
